@@ -1,0 +1,133 @@
+"""What every pursuer controller sees and returns, and helpers to read it from an observation.
+
+A controller takes the composer observation dict of one world and returns the env action:
+(N, 2) body-frame planar velocity commands in m/s. Heuristics read only what a pursuer has on
+board: its own state estimate, teammates and evader as received over the radio link
+(``teammate_est``, ``evader_est``) and its LiDAR, through the PSTO's LiDAR channel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from psto_mj.geometry import yaw_from_quat
+from psto_mj.psto import PSTOConfig
+from psto_mj.tasks.config import TaskConfig
+
+DRONE_MASK_RADIUS = 0.6
+"""LiDAR returns this close to a teammate's or the evader's estimate are that drone, m."""
+CLUSTER_BREAK = 0.5
+"""Adjacent LiDAR columns whose ranges differ by more than this belong to different obstacles, m."""
+
+
+class Controller:
+    """Base class of pursuer controllers; subclasses implement :meth:`act`."""
+
+    name = "controller"
+
+    def reset(self, config: TaskConfig) -> None:
+        """Start an episode of a task with ``config`` (team size, speed limit, arena)."""
+        self.config = config
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """Body-frame velocity commands (N, 2), m/s, for one world's observation dict."""
+        raise NotImplementedError
+
+
+@dataclass
+class PursuerView:
+    """One pursuer's on-board information, in world-frame planar coordinates."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    yaw: float
+    mates_pos: np.ndarray
+    mates_vel: np.ndarray
+    evader_pos: np.ndarray | None
+    evader_vel: np.ndarray | None
+    obstacles: np.ndarray
+    """Nearest point of each LiDAR obstacle cluster (K, 2), wall and drones removed."""
+
+
+def pursuer_views(obs: dict[str, np.ndarray], config: TaskConfig) -> list[PursuerView]:
+    """Unpack an observation into one :class:`PursuerView` per pursuer."""
+    est = np.asarray(obs["teammate_est"], dtype=np.float64)
+    ev = np.asarray(obs["evader_est"], dtype=np.float64)
+    quat = np.asarray(obs["proprio"], dtype=np.float64)[:, :4]
+    psto = np.asarray(obs["psto"])
+    n = est.shape[0]
+    views = []
+    for i in range(n):
+        own = est[i, i]
+        mates = np.array([est[i, j] for j in range(n) if j != i]).reshape(-1, 6)
+        mates = mates[np.isfinite(mates).all(axis=1)]
+        seen = bool(ev[i, 6] > 0.5) and np.isfinite(ev[i, :6]).all()
+        yaw = float(yaw_from_quat(quat[i]))
+        drones = [mates[:, :2]]
+        if seen:
+            drones.append(ev[i, None, :2])
+        views.append(
+            PursuerView(
+                pos=own[:2].copy(),
+                vel=own[3:5].copy(),
+                yaw=yaw,
+                mates_pos=mates[:, :2],
+                mates_vel=mates[:, 3:5],
+                evader_pos=ev[i, :2].copy() if seen else None,
+                evader_vel=ev[i, 3:5].copy() if seen else None,
+                obstacles=lidar_obstacles(
+                    psto[i, 0], config.psto, own[:2], yaw, np.vstack(drones), config.arena.radius
+                ),
+            )
+        )
+    return views
+
+
+def lidar_obstacles(
+    lidar_channel: np.ndarray,
+    cfg: PSTOConfig,
+    pos: np.ndarray,
+    yaw: float,
+    drones: np.ndarray,
+    arena_radius: float,
+    min_row: int = 1,
+) -> np.ndarray:
+    """Obstacle points (K, 2) in the world from a PSTO LiDAR channel (rows, cols).
+
+    Per azimuth column, the nearest return over rows ``min_row`` and up (row 0 looks at the
+    floor); returns near known drones or at the boundary wall are removed (the wall is known
+    and handled on its own); contiguous columns at similar range form one obstacle, which
+    contributes its nearest point, so a wide obstacle does not push harder than a narrow one.
+    """
+    ch = np.asarray(lidar_channel, dtype=np.float64)[min_row:]
+    prox = ch.max(axis=0)
+    cols = np.flatnonzero(prox > 0)
+    if len(cols) == 0:
+        return np.zeros((0, 2))
+    r = cfg.r_max - prox[cols]
+    az = cfg.azim_centers_rad[cols] + yaw
+    pts = pos[None, :] + r[:, None] * np.stack([np.cos(az), np.sin(az)], axis=-1)
+    keep = np.linalg.norm(pts, axis=-1) < arena_radius - 0.3
+    if len(drones):
+        keep &= np.min(np.linalg.norm(pts[:, None, :] - drones[None], axis=-1), axis=1) > DRONE_MASK_RADIUS
+    cols, r, pts = cols[keep], r[keep], pts[keep]
+    if len(cols) == 0:
+        return np.zeros((0, 2))
+    # Split into clusters where columns are not adjacent (with wrap-around) or ranges jump.
+    breaks = (np.diff(cols) != 1) | (np.abs(np.diff(r)) > CLUSTER_BREAK)
+    labels = np.concatenate([[0], np.cumsum(breaks)])
+    if len(cols) > 1 and cols[0] == 0 and cols[-1] == cfg.cols - 1 and abs(r[0] - r[-1]) <= CLUSTER_BREAK:
+        labels[labels == labels[-1]] = 0
+    out = []
+    for lab in np.unique(labels):
+        idx = np.flatnonzero(labels == lab)
+        out.append(pts[idx[np.argmin(r[idx])]])
+    return np.asarray(out)
+
+
+def world_to_heading(v_world: np.ndarray, yaw: float) -> np.ndarray:
+    """A world-frame planar vector in the heading frame of a drone with yaw ``yaw``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([c * v_world[0] + s * v_world[1], -s * v_world[0] + c * v_world[1]])

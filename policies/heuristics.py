@@ -1,0 +1,256 @@
+"""Heuristic pursuers: APF (Khatib), Angelani (collective predation), Janosov (group chasing).
+
+Formulations follow shared/BASELINES.md (public implementations of the three papers, scaled
+to a 9 m arena, 1.4 m capture radius and 0.8 m/s pursuers); each parameter below names its
+source. All three get the same on-board information (see :mod:`psto_mj.policies.base`) and
+the same obstacle and wall repulsion (Khatib's potential on the LiDAR obstacle points), which
+is how the paper describes them: obstacles "merely as simple repulsive constraints".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from psto_mj.fields import eta_for_unit_force, repulsion, tangent, wall_clearance
+from psto_mj.geometry import unit
+from psto_mj.policies.base import Controller, PursuerView, pursuer_views, world_to_heading
+from psto_mj.tasks.config import TaskConfig
+
+
+@dataclass(frozen=True)
+class RepulsionParams:
+    """Obstacle and wall repulsion shared by the heuristics (BASELINES.md, APF section)."""
+
+    rho0: float = 2.0
+    """Influence distance, m (BASELINES: rho0 ~ 2 m)."""
+    rho_unit: float = 0.7
+    """Clearance of unit force, m (BASELINES: |F_r| = 1 at 0.7 m, eta ~ 0.53 m^3)."""
+    body_radius: float = 0.32
+    """Clearance is measured from this radius (rotor tips), m."""
+
+    @property
+    def eta(self) -> float:
+        return eta_for_unit_force(self.rho_unit, self.rho0)
+
+
+def obstacle_repulsion(
+    view: PursuerView, arena_radius: float, p: RepulsionParams
+) -> tuple[np.ndarray, float]:
+    """Summed repulsion from the LiDAR obstacle points and the wall, and the minimum clearance."""
+    clear_w, away_w = wall_clearance(view.pos, arena_radius, p.body_radius)
+    if len(view.obstacles):
+        delta = view.pos[None] - view.obstacles
+        dist = np.linalg.norm(delta, axis=-1)
+        clear = np.concatenate([[clear_w], dist - p.body_radius])
+        away = np.vstack([away_w[None], delta / np.maximum(dist, 1e-9)[:, None]])
+    else:
+        clear, away = np.array([clear_w]), away_w[None]
+    return repulsion(clear, away, p.eta, p.rho0), float(clear.min())
+
+
+class _Heuristic(Controller):
+    """Shared loop: per pursuer, a world-frame direction at the speed limit, in the heading frame."""
+
+    def reset(self, config: TaskConfig) -> None:
+        super().reset(config)
+        self._last = np.zeros((config.num_pursuers, 2))
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        cfg = self.config
+        views = pursuer_views(obs, cfg)
+        out = np.zeros((len(views), 2))
+        for i, view in enumerate(views):
+            if view.evader_pos is None:  # nothing to chase yet: keep the last command
+                out[i] = self._last[i]
+                continue
+            v_world = self.velocity(i, view)
+            speed = np.linalg.norm(v_world)
+            if speed > cfg.pursuer_max_speed:
+                v_world = v_world * cfg.pursuer_max_speed / speed
+            out[i] = world_to_heading(v_world, view.yaw)
+        self._last = out
+        return out
+
+    def velocity(self, i: int, view: PursuerView) -> np.ndarray:
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class APFParams:
+    """Khatib-style APF pursuer (BASELINES.md, "APF pursuer")."""
+
+    spacing_radius: float = 6.0
+    """d_s: teammates within it interact, m."""
+    spacing_offset: float = 0.8
+    """offset of the spacing law, m."""
+    spacing_lambda: float = 1.0
+    """lambda of the spacing law; its zero is at offset + 2 lambda = 2.8 m (BASELINES d* ~ 2.8 m)."""
+    repulsion: RepulsionParams = field(default_factory=RepulsionParams)
+
+
+class APFPursuer(_Heuristic):
+    """F = F_att + F_rep + F_in at the speed limit; tangent escape from local minima."""
+
+    name = "apf"
+
+    def __init__(self, params: APFParams | None = None) -> None:
+        self.params = params or APFParams()
+
+    def reset(self, config: TaskConfig) -> None:
+        super().reset(config)
+        self._heading = np.tile([1.0, 0.0], (config.num_pursuers, 1))
+
+    def velocity(self, i: int, view: PursuerView) -> np.ndarray:
+        p = self.params
+        f_att = unit(view.evader_pos - view.pos)
+        f_rep, _ = obstacle_repulsion(view, self.config.arena.radius, p.repulsion)
+        f_in = np.zeros(2)
+        if len(view.mates_pos):
+            rel = view.mates_pos - view.pos
+            d = np.linalg.norm(rel, axis=-1)
+            near = d < p.spacing_radius
+            if near.any():
+                gain = 0.5 - p.spacing_lambda / np.maximum(d[near] - p.spacing_offset, 0.05)
+                f_in = (unit(rel[near]) * gain[:, None]).mean(axis=0)
+        f = f_att + f_rep + f_in
+        if np.dot(f_att, f_att + f_rep) < 0:  # attraction cancelled by an obstacle or the wall
+            ref = f_in if np.linalg.norm(f_in) > 0.3 else self._heading[i]
+            f = tangent(f_rep, ref)
+        if np.linalg.norm(view.vel) > 0.2:
+            self._heading[i] = unit(view.vel)
+        return self.config.pursuer_max_speed * unit(f)
+
+
+@dataclass(frozen=True)
+class AngelaniParams:
+    """Angelani's collective predation, holonomic reading (BASELINES.md)."""
+
+    r_rep: float = 6.0
+    """Teammates within it repel, m (scaled suggestion ~6 m)."""
+    r0: float = 1.0
+    """Midpoint of the sigmoid repulsion, m (scaled suggestion 1.0 m)."""
+    sigma: float = 0.15
+    """Width of the sigmoid, m."""
+    repulsion: RepulsionParams = field(default_factory=RepulsionParams)
+
+
+class AngelaniPursuer(_Heuristic):
+    """d_i = u(F_rep) + u(F_align) + u(F_att) (+ obstacle / wall repulsion), at the speed limit."""
+
+    name = "angelani"
+
+    def __init__(self, params: AngelaniParams | None = None) -> None:
+        self.params = params or AngelaniParams()
+
+    def reset(self, config: TaskConfig) -> None:
+        super().reset(config)
+        self._prev: np.ndarray | None = None
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        # F_align sums every pursuer's recent displacement; each pursuer knows the team's
+        # positions through the link, so use its own view of them (row i of teammate_est).
+        est = np.asarray(obs["teammate_est"], dtype=np.float64)[..., :2]
+        self._align = np.nan_to_num((est - self._prev).sum(axis=1)) if self._prev is not None else None
+        self._prev = est
+        return super().act(obs)
+
+    def velocity(self, i: int, view: PursuerView) -> np.ndarray:
+        p = self.params
+        f_att = view.evader_pos - view.pos
+        f_rep_team = np.zeros(2)
+        if len(view.mates_pos):
+            rel = view.mates_pos - view.pos
+            d = np.linalg.norm(rel, axis=-1)
+            near = d < p.r_rep
+            w = 1.0 / (1.0 + np.exp((d[near] - p.r0) / p.sigma))
+            f_rep_team = -(unit(rel[near]) * w[:, None]).sum(axis=0)
+        f_align = self._align[i] if self._align is not None else np.zeros(2)
+        f_obs, _ = obstacle_repulsion(view, self.config.arena.radius, p.repulsion)
+        d = unit(f_rep_team) + unit(f_align) + unit(f_att) + f_obs
+        return self.config.pursuer_max_speed * unit(d)
+
+
+@dataclass(frozen=True)
+class JanosovParams:
+    """Janosov et al.'s group chasing with prediction (BASELINES.md)."""
+
+    tau_max: float = 5.0
+    """Prediction horizon cap, s."""
+    c_v: float = 0.01
+    """Chase friction, m s. Sign: damping, (v_e - v_i), which slows the chaser when it closes
+    faster than the evader retreats; the public code's (v_i - v_e) amplifies relative velocity
+    (tests/policies compare both)."""
+    c_inter: float = 0.5
+    """Weight of the inter-chaser term."""
+    r_inter: float = 5.0
+    """Inter-chaser repulsion radius, m."""
+    c_f: float = 0.01
+    """Inter-chaser friction, m s (damping sign as c_v)."""
+    wall_start: float = 1.5
+    """The wall ramp starts this far inside the wall (R_a = R - wall_start), m."""
+    wall_width: float = 1.2
+    """r_wall of the sinusoidal ramp, m."""
+    damping_sign: float = 1.0
+    """+1: damping friction (default); -1: the public code's amplifying sign."""
+    repulsion: RepulsionParams = field(default_factory=RepulsionParams)
+
+
+class JanosovPursuer(_Heuristic):
+    """v_i = v_chase + v_inter + v_wall + obstacle repulsion, limited to the speed limit."""
+
+    name = "janosov"
+
+    def __init__(self, params: JanosovParams | None = None) -> None:
+        self.params = params or JanosovParams()
+
+    def velocity(self, i: int, view: PursuerView) -> np.ndarray:
+        p, cfg = self.params, self.config
+        v_p = cfg.pursuer_max_speed
+        to_e = view.evader_pos - view.pos
+        d_ie = max(float(np.linalg.norm(to_e)), 1e-3)
+        tau = np.clip(d_ie / v_p, 0.0, p.tau_max)
+        x_hat = view.evader_pos + unit(view.evader_vel) * v_p * tau
+        friction = p.damping_sign * (view.evader_vel - view.vel) / d_ie**2
+        v_chase = v_p * unit(unit(x_hat - view.pos) + p.c_v * friction)
+
+        v_inter = np.zeros(2)
+        if len(view.mates_pos):
+            rel = view.pos[None] - view.mates_pos
+            d = np.maximum(np.linalg.norm(rel, axis=-1), 1e-3)
+            near = d < p.r_inter
+            if near.any():  # the friction alone would otherwise become a full unit push
+                push = unit(rel[near]) * ((p.r_inter - d[near]) / d[near])[:, None]
+                fric = p.damping_sign * (view.mates_vel[near] - view.vel[None]) / (d[near] ** 2)[:, None]
+                v_inter = p.c_inter * v_p * unit((push + p.c_f * fric).sum(axis=0))
+
+        r = float(np.linalg.norm(view.pos))
+        r_a = cfg.arena.radius - p.wall_start
+        if r < r_a:
+            s = 0.0
+        elif r > r_a + p.wall_width:
+            s = 1.0
+        else:
+            s = 0.5 * np.sin(np.pi * (r - r_a) / p.wall_width - np.pi / 2) + 0.5
+        v_wall = -s * v_p * view.pos / max(r, 1e-9)
+        f_obs, _ = obstacle_repulsion(view, np.inf, p.repulsion)  # the ramp handles the wall
+        return v_chase + v_inter + v_wall + v_p * f_obs
+
+
+class HoverController(Controller):
+    """Zero velocity for every pursuer: the team holds position (a reference and a test tool)."""
+
+    name = "hover"
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return np.zeros((np.asarray(obs["proprio"]).shape[0], 2))
+
+
+HEURISTICS: dict[str, type[Controller]] = {
+    "apf": APFPursuer,
+    "angelani": AngelaniPursuer,
+    "janosov": JanosovPursuer,
+    "hover": HoverController,
+}
+__all__ = ["HEURISTICS", "APFPursuer", "AngelaniPursuer", "HoverController", "JanosovPursuer"]

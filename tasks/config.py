@@ -1,0 +1,315 @@
+"""Typed, validated configuration of the pursuit task (one default per field, documented).
+
+``TaskConfig`` nests the arena, rewards, evader, domain randomisation and controller
+settings. :func:`apply_overrides` builds a new config from keyword overrides, nested as
+dicts or dotted names (``{"reward": {"w_time": 0.1}}`` or ``{"reward.w_time": 0.1}``), and
+names the valid keys when one is unknown.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from psto_mj.comms import LinkConfig, TrackerConfig
+from psto_mj.controllers import ControllerConfig
+from psto_mj.psto import PSTOConfig
+from psto_mj.tasks.lidar import LidarConfig
+
+MAX_PURSUERS = 4
+MAX_OBSTACLES = 9
+EVADER_SPEED_RANGE = (0.0, 2.5)
+PREDICTORS = ("lstm", "cv")
+OUTCOMES = ("running", "capture", "collision", "escape", "timeout", "error")
+
+
+def _check_range(owner: str, name: str, value: Any, lo: float, hi: float, integer: bool = False) -> None:
+    kind = "an integer" if integer else "a number"
+    ok = (
+        isinstance(value, int) and not isinstance(value, bool) if integer else isinstance(value, (int, float))
+    )
+    if not ok or not lo <= value <= hi:
+        raise ValueError(f"{owner}.{name} must be {kind} in [{lo}, {hi}], got {value!r}")
+
+
+def _check_positive(owner: str, *pairs: tuple[str, float]) -> None:
+    for name, value in pairs:
+        if not isinstance(value, (int, float)) or not value > 0:
+            raise ValueError(f"{owner}.{name} must be > 0, got {value!r}")
+
+
+def _check_interval(owner: str, name: str, value: tuple[float, float], lo: float = 0.0) -> None:
+    if len(value) != 2 or not lo <= value[0] <= value[1]:
+        raise ValueError(
+            f"{owner}.{name} must be an interval (low, high) with {lo} <= low <= high, got {value!r}"
+        )
+
+
+@dataclass(frozen=True)
+class ArenaConfig:
+    """Circular arena with a wall of box segments and box obstacles."""
+
+    radius: float = 9.0
+    """Inner radius of the boundary wall, m (the paper's 9.0 m)."""
+    wall_segments: int = 64
+    """Boundary polygon segments; 64 keeps the wall within 11 mm of the circle."""
+    wall_height: float = 3.0
+    """m; well above the LiDAR's +20 degree ray at 10 m only near the wall, which is what matters."""
+    obstacle_size: float = 0.4
+    """Side of the square box obstacles, m (the paper's 0.4 x 0.4 m)."""
+    obstacle_height: float = 2.5
+    """m."""
+    obstacle_gap: float = 1.0
+    """Minimum free gap between two obstacles, m (so a drone fits between them)."""
+    wall_clearance: float = 0.8
+    """Minimum distance from an obstacle centre to the wall, m."""
+    spawn_clearance: float = 1.5
+    """Minimum distance from an obstacle centre to any spawn position, m."""
+    evader_spawn_margin: float = 1.5
+    """The evader spawns at least this far inside the wall, m."""
+
+    def __post_init__(self) -> None:
+        _check_positive(
+            "ArenaConfig",
+            ("radius", self.radius),
+            ("wall_height", self.wall_height),
+            ("obstacle_size", self.obstacle_size),
+            ("obstacle_height", self.obstacle_height),
+        )
+        _check_range("ArenaConfig", "wall_segments", self.wall_segments, 8, 512, integer=True)
+        for name in ("obstacle_gap", "wall_clearance", "spawn_clearance", "evader_spawn_margin"):
+            _check_range("ArenaConfig", name, getattr(self, name), 0.0, self.radius)
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights and parameters of the paper's reward (Sec. III-C-3); every term is configurable."""
+
+    w_pursuit: float = 1.0
+    """Weight of r_purs = mean + min closing speed, (m/s)."""
+    w_coord: float = 0.3
+    """Weight of r_coord = exp(-(d_mean - d_des)^2 / 2 sigma^2)."""
+    w_form: float = 0.3
+    """Weight of r_form = mean angle (rad) between closest-teammate and evader directions."""
+    w_safety: float = 1.0
+    """Weight of r_obs = mean log(min(1, d_min / d_safety))."""
+    w_time: float = 0.05
+    """Weight of r_time = -1 per step."""
+    d_des: float = 3.0
+    """Desired mean inter-pursuer distance, m."""
+    sigma_coord: float = 1.5
+    """Bandwidth of the coordination Gaussian, m."""
+    d_safety: float = 1.0
+    """Range under which the safety barrier is active, m."""
+    capture: float = 20.0
+    """Sparse reward on capture."""
+    collision: float = -20.0
+    """Sparse reward on a pursuer collision."""
+    escape: float = -10.0
+    """Sparse reward when the evader leaves the arena."""
+    timeout: float = -5.0
+    """Sparse reward at the time limit."""
+
+    def __post_init__(self) -> None:
+        _check_positive(
+            "RewardConfig",
+            ("d_des", self.d_des),
+            ("sigma_coord", self.sigma_coord),
+            ("d_safety", self.d_safety),
+        )
+        for f in dataclasses.fields(self):
+            if not isinstance(getattr(self, f.name), (int, float)):
+                raise ValueError(f"RewardConfig.{f.name} must be a number, got {getattr(self, f.name)!r}")
+
+
+@dataclass(frozen=True)
+class EvaderConfig:
+    """Multi-modal APF evader with tangential fields (shared/BASELINES.md, scaled to the arena)."""
+
+    sense_radius: float = 6.0
+    """r_s: pursuers within this distance repel, m."""
+    slip_radius: float = 3.5
+    """r_slip: two pursuers within it trigger the slip-between check, m."""
+    rho0: float = 2.0
+    """Influence distance of obstacle and wall repulsion, m."""
+    rho_unit: float = 0.5
+    """Clearance at which the repulsion has unit magnitude (sets eta), m."""
+    body_radius: float = 0.32
+    """Clearance is measured from this radius around the evader's centre, m."""
+    switch_distance: float = 2.8
+    """A pursuer this close lets the evader switch its wall-following side, m."""
+    panic_wander: float = 0.2
+    """Below this panic level the evader wanders (zigzag)."""
+    wander_hold: tuple[float, float] = (1.0, 1.4)
+    """Hold time of a wander heading, s (uniform in the interval)."""
+    wall_guard: float = 0.6
+    """Clearance under which repulsion is added back while sliding along a wall, m."""
+
+    def __post_init__(self) -> None:
+        _check_positive(
+            "EvaderConfig",
+            ("sense_radius", self.sense_radius),
+            ("slip_radius", self.slip_radius),
+            ("rho0", self.rho0),
+            ("rho_unit", self.rho_unit),
+            ("body_radius", self.body_radius),
+            ("switch_distance", self.switch_distance),
+        )
+        if not self.rho_unit < self.rho0:
+            raise ValueError(f"EvaderConfig.rho_unit must be < rho0 ({self.rho0}), got {self.rho_unit!r}")
+        _check_range("EvaderConfig", "panic_wander", self.panic_wander, 0.0, 1.0)
+        _check_interval("EvaderConfig", "wander_hold", self.wander_hold)
+
+
+@dataclass(frozen=True)
+class RandomizationConfig:
+    """Domain randomisation, sampled per episode and per drone (on in training, off by default here).
+
+    Scale intervals multiply the nominal value; the controller keeps the nominal model.
+    """
+
+    enabled: bool = False
+    mass_scale: tuple[float, float] = (0.9, 1.1)
+    inertia_scale: tuple[float, float] = (0.85, 1.15)
+    motor_tau: tuple[float, float] = (0.02, 0.045)
+    """Motor time constant, s (nominal 0.03)."""
+    thrust_scale: tuple[float, float] = (0.92, 1.08)
+    """Thrust coefficient (actuator gain)."""
+    drag_scale: tuple[float, float] = (0.6, 1.5)
+    proprio_noise: tuple[float, float, float] = (0.005, 0.03, 0.03)
+    """Gaussian std on the proprioceptive attitude quaternion (then renormalised), body
+    velocity (m/s) and body rate (rad/s)."""
+    relative_noise: tuple[float, float] = (0.05, 0.05)
+    """Gaussian std on shared positions (m) and velocities (m/s) of teammates and evader."""
+
+    def __post_init__(self) -> None:
+        for name in ("mass_scale", "inertia_scale", "motor_tau", "thrust_scale", "drag_scale"):
+            _check_interval(
+                "RandomizationConfig", name, getattr(self, name), lo=1e-6 if name != "drag_scale" else 0
+            )
+        if len(self.proprio_noise) != 3 or min(self.proprio_noise) < 0:
+            raise ValueError(
+                f"RandomizationConfig.proprio_noise must be three stds >= 0, got {self.proprio_noise!r}"
+            )
+        if len(self.relative_noise) != 2 or min(self.relative_noise) < 0:
+            raise ValueError(
+                f"RandomizationConfig.relative_noise must be two stds >= 0, got {self.relative_noise!r}"
+            )
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """The pursuit task: team, obstacles, evader, timing, and the nested parts."""
+
+    num_pursuers: int = 2
+    """Pursuers in the team, 1..4 (1 is the paper's 1-vs-1 ablation)."""
+    num_obstacles: int = 3
+    """Box obstacles per episode, 0..9."""
+    evader_speed: float = 1.0
+    """m/s, 0..2.5 (the paper evaluates 0.8..2.0)."""
+    pursuer_max_speed: float = 0.8
+    """Pursuer speed limit, m/s (the paper's v_max)."""
+    capture_radius: float = 1.4
+    """Capture when any pursuer is closer than this to the evader, m."""
+    flight_altitude: float = 1.0
+    """Altitude hold setpoint of everyone, m."""
+    spawn_distance: float = 3.5
+    """The team spawns this far behind (-x of) the evader, m."""
+    spawn_spread: float = 1.6
+    """Lateral spacing of the spawned pursuers, m."""
+    episode_steps: int = 300
+    """Time limit in policy steps (300 x 0.1 s = the paper's 30 s)."""
+    control_dt: float = 0.1
+    """Policy period, s (10 Hz)."""
+    physics_dt: float = 0.005
+    """Physics and flight-controller period, s (200 Hz; see README, "Physics timestep")."""
+    arena: ArenaConfig = field(default_factory=ArenaConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    evader: EvaderConfig = field(default_factory=EvaderConfig)
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    psto: PSTOConfig = field(default_factory=PSTOConfig)
+    predictor: str = "cv"
+    """Evader predictor: ``lstm`` (trained weights shipped with the package) or ``cv``
+    (constant-velocity extrapolation of the Kalman estimate)."""
+
+    def __post_init__(self) -> None:
+        _check_range("TaskConfig", "num_pursuers", self.num_pursuers, 1, MAX_PURSUERS, integer=True)
+        _check_range("TaskConfig", "num_obstacles", self.num_obstacles, 0, MAX_OBSTACLES, integer=True)
+        _check_range("TaskConfig", "evader_speed", self.evader_speed, *EVADER_SPEED_RANGE)
+        _check_range("TaskConfig", "pursuer_max_speed", self.pursuer_max_speed, 0.05, 3.0)
+        _check_range("TaskConfig", "capture_radius", self.capture_radius, 0.3, self.arena.radius)
+        _check_range("TaskConfig", "flight_altitude", self.flight_altitude, 0.3, 2.5)
+        _check_range("TaskConfig", "spawn_distance", self.spawn_distance, 0.0, self.arena.radius)
+        _check_range("TaskConfig", "spawn_spread", self.spawn_spread, 0.7, 4.0)
+        _check_range("TaskConfig", "episode_steps", self.episode_steps, 1, 100_000, integer=True)
+        if self.predictor not in PREDICTORS:
+            raise ValueError(f"TaskConfig.predictor must be one of {PREDICTORS}, got {self.predictor!r}")
+        _check_positive("TaskConfig", ("control_dt", self.control_dt), ("physics_dt", self.physics_dt))
+        ratio = self.control_dt / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(
+                f"TaskConfig.control_dt ({self.control_dt}) must be an integer multiple of "
+                f"physics_dt ({self.physics_dt})"
+            )
+        if self.physics_dt > 0.01:
+            raise ValueError(
+                f"TaskConfig.physics_dt must be <= 0.01 s for a stable attitude loop, got {self.physics_dt}"
+            )
+        if abs(self.psto.step_dt - self.control_dt) > 1e-9:
+            raise ValueError(
+                f"TaskConfig.psto.step_dt ({self.psto.step_dt}) must equal control_dt ({self.control_dt}): "
+                "prediction steps are policy steps"
+            )
+        if (
+            self.num_pursuers > 1
+            and self.spawn_spread * (self.num_pursuers - 1) / 2 > self.arena.radius - 1.0
+        ):
+            raise ValueError(
+                f"TaskConfig.spawn_spread {self.spawn_spread} does not fit {self.num_pursuers} pursuers"
+            )
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per policy step."""
+        return int(round(self.control_dt / self.physics_dt))
+
+
+def apply_overrides(cfg: Any, overrides: dict[str, Any]) -> Any:
+    """A copy of dataclass ``cfg`` with ``overrides`` applied (nested dicts or dotted names)."""
+    nested: dict[str, Any] = {}
+    for key, value in overrides.items():
+        head, _, rest = key.partition(".")
+        if rest:
+            nested.setdefault(head, {})
+            if not isinstance(nested[head], dict):
+                raise ValueError(f"override {key!r} conflicts with {head!r}")
+            nested[head][rest] = value
+        elif isinstance(value, dict):
+            nested.setdefault(head, {}).update(value)
+        else:
+            nested[head] = value
+    names = {f.name: f for f in dataclasses.fields(cfg)}
+    changes: dict[str, Any] = {}
+    for key, value in nested.items():
+        if key not in names:
+            raise ValueError(
+                f"unknown {type(cfg).__name__} option {key!r}; valid options: {', '.join(sorted(names))}"
+            )
+        current = getattr(cfg, key)
+        if dataclasses.is_dataclass(current) and isinstance(value, dict):
+            changes[key] = apply_overrides(current, value)
+        else:
+            if isinstance(current, tuple) and isinstance(value, list):
+                value = tuple(value)
+            changes[key] = value
+    return dataclasses.replace(cfg, **changes)
+
+
+def config_to_dict(cfg: Any) -> dict[str, Any]:
+    """Plain nested dict of a config (for saving next to checkpoints and results)."""
+    return dataclasses.asdict(cfg)
