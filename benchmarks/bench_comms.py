@@ -26,7 +26,7 @@ from psto_mj.comms import LinkConfig, SharedStateEstimator, TrackBank, TrackerCo
 DT = 0.1
 
 
-def _scenario(n: int, steps: int, observers: int, seed: int):
+def _scenario(n: int, steps: int, observers: int):
     """Own states (steps, n, 6), evader states (steps, 6) and observer masks (steps, n)."""
     t = (np.arange(steps) + 1)[:, None] * DT
     phase = np.arange(n)[None] * 2 * math.pi / n
@@ -40,19 +40,21 @@ def _scenario(n: int, steps: int, observers: int, seed: int):
     return own, evader, mask
 
 
-def _time_estimator(n, steps, observers, seed, warmup):
+def _run(n, steps, observers, seed, warmup, record: bool):
+    """Step an estimator through the scenario; µs per timed step, or the fused measurement batches."""
     est = SharedStateEstimator(n, LinkConfig(), TrackerConfig(), np.random.default_rng(seed))
-    own, evader, mask = _scenario(n, steps + warmup, observers, seed)
-    batches = []
-    update = est.bank._update
-
-    def recording(ids, s, z):  # the measurement batches, for the filter-only comparison
-        batches.append((ids.copy(), s.copy(), z.copy()))
-        return update(ids, s, z)
-
+    own, evader, mask = _scenario(n, steps + warmup, observers)
     for i in range(warmup):
         est.step((i + 1) * DT, own[i], evader[i], mask[i])
-    est.bank._update = recording
+    batches = []
+    if record:  # same seed, so the same batches the timed run fused
+        update = est.bank._update
+
+        def recording(ids, s, z):
+            batches.append((ids.copy(), s.copy(), z.copy()))
+            return update(ids, s, z)
+
+        est.bank._update = recording
     times = np.empty(steps)
     clock = time.perf_counter_ns
     gc.disable()
@@ -64,33 +66,21 @@ def _time_estimator(n, steps, observers, seed, warmup):
             times[k] = clock() - t0
     finally:
         gc.enable()
-    # Subtract the recording wrapper's copies: time them alone on the same batches.
-    t0 = clock()
-    for ids, s, z in batches:
-        ids.copy(), s.copy(), z.copy()
-    overhead = (clock() - t0) / steps
-    return (times - overhead) / 1e3, batches, est.bank.num_tracks, (warmup + 1) * DT
+    return times / 1e3, batches, est.bank.num_tracks, (warmup + 1) * DT
 
 
 def _time_filters(batches, num_tracks, t_start, cfg: TrackerConfig):
-    """µs per step to fuse the recorded batches and extrapolate all tracks: TrackBank vs filterpy."""
+    """Median µs per step to fuse the recorded batches and extrapolate every track to the step
+    time: TrackBank, then one filterpy KalmanFilter per track (same F, Q, H, R; same results)."""
     bank = TrackBank(num_tracks, cfg)
-    clock = time.perf_counter_ns
-    gc.disable()
-    t0 = clock()
-    for k, (ids, s, z) in enumerate(batches):
-        bank._update(ids, s, z)
-        bank._predict(t_start + k * DT)
-    batch_us = (clock() - t0) / len(batches) / 1e3
-
     kfs, stamp = [], np.full(num_tracks, -np.inf)
     for _ in range(num_tracks):
         kf = KalmanFilter(dim_x=6, dim_z=6)
         kf.H, kf.R = np.eye(6), bank.R
         kfs.append(kf)
     f = np.eye(6)
-    t0 = clock()
-    for k, (ids, s, z) in enumerate(batches):
+
+    def filterpy_step(ids, s, z, t):
         for i, si, zi in zip(ids.tolist(), s.tolist(), z, strict=True):
             kf = kfs[i]
             if stamp[i] == -np.inf:
@@ -105,11 +95,29 @@ def _time_filters(batches, num_tracks, t_start, cfg: TrackerConfig):
             else:
                 continue
             stamp[i] = si
-        t = t_start + k * DT
-        [kf.x[:3] + (t - st) * kf.x[3:] for kf, st in zip(kfs, stamp, strict=True) if st > -np.inf]
-    filterpy_us = (clock() - t0) / len(batches) / 1e3
-    gc.enable()
-    return batch_us, filterpy_us
+        return [kf.x[:3] + (t - st) * kf.x[3:] for kf, st in zip(kfs, stamp, strict=True) if st > -np.inf]
+
+    def bank_step(ids, s, z, t):
+        bank._update(ids, s, z)
+        return bank._predict(t)
+
+    clock = time.perf_counter_ns
+    medians = []
+    gc.disable()
+    try:
+        for fn in (bank_step, filterpy_step):
+            times = np.empty(len(batches))
+            for k, (ids, s, z) in enumerate(batches):
+                t0 = clock()
+                fn(ids, s, z, t_start + k * DT)
+                times[k] = clock() - t0
+            medians.append(float(np.median(times)) / 1e3)
+    finally:
+        gc.enable()
+    np.testing.assert_allclose(
+        bank.x[stamp > -np.inf], [kf.x for kf, st in zip(kfs, stamp) if st > -np.inf], atol=1e-9
+    )
+    return medians
 
 
 def main() -> None:
@@ -118,8 +126,8 @@ def main() -> None:
     ap.add_argument(
         "--observers",
         nargs="+",
-        default=["0", "1", "all"],
-        help="how many pursuers observe the evader every step: integers or 'all' (default: 0 1 all)",
+        default=["0", "1", "2", "all"],
+        help="how many pursuers observe the evader every step: integers or 'all' (default: 0 1 2 all)",
     )
     ap.add_argument("--steps", type=int, default=3000, help="timed control steps per row (default: 3000)")
     ap.add_argument("--warmup", type=int, default=200, help="untimed steps first (default: 200)")
@@ -127,19 +135,20 @@ def main() -> None:
     args = ap.parse_args()
     if min(args.pursuers) < 1 or args.steps < 10 or args.warmup < 0:
         ap.error("--pursuers must be >= 1, --steps >= 10 and --warmup >= 0")
+    bad = [spec for spec in args.observers if spec != "all" and not spec.isdigit()]
+    if bad:
+        ap.error(f"--observers {bad[0]!r}: expected an integer or 'all'")
     rows = []
     for n in args.pursuers:
-        for spec in args.observers:
-            if spec != "all" and not spec.isdigit():
-                ap.error(f"--observers {spec!r}: expected an integer or 'all'")
-            obs = n if spec == "all" else int(spec)
-            if obs > n:
-                continue
-            times, batches, tracks, t_start = _time_estimator(n, args.steps, obs, args.seed, args.warmup)
+        counts = {n if spec == "all" else int(spec) for spec in args.observers}
+        for obs in sorted(c for c in counts if c <= n):
+            times, _, tracks, t_start = _run(n, args.steps, obs, args.seed, args.warmup, record=False)
+            _, batches, _, _ = _run(n, args.steps, obs, args.seed, args.warmup, record=True)
             batch_us, filterpy_us = _time_filters(batches, tracks, t_start, TrackerConfig())
             rows.append((n, obs, tracks, *np.percentile(times, [50, 90]), batch_us, filterpy_us))
     print(
-        "| pursuers | observers | tracks | step median µs | step p90 µs | filter µs: TrackBank | filterpy objects | ratio |"
+        "| pursuers | observers | tracks | step median µs | step p90 µs | filters median µs: TrackBank "
+        "| filterpy objects | ratio |"
     )
     print("|---|---|---|---|---|---|---|---|")
     for n, obs, tracks, med, p90, b, fp in rows:

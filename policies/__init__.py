@@ -2,26 +2,46 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from psto_mj.policies.base import Controller
 from psto_mj.policies.heuristics import HEURISTICS
+
+LEARNED_NAME = "psto"
 
 
 def controller_names() -> list[str]:
     """Names :func:`make_controller` accepts besides file paths."""
-    return sorted(HEURISTICS)
+    return [*sorted(HEURISTICS), LEARNED_NAME]
 
 
 def controller_help() -> str:
     """One line for ``--controller`` flags."""
-    return "controller: " + ", ".join(controller_names())
+    return (
+        f"controller: {', '.join(controller_names())} (the shipped policy), or a .pt checkpoint / .onnx file"
+    )
 
 
-def make_controller(name: str) -> Controller:
-    """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``)."""
-    key = str(name).lower()
-    if key in HEURISTICS:
-        return HEURISTICS[key]()
-    raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(controller_names())}")
+def make_controller(name: str | Path) -> Controller:
+    """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``, ``psto``) or a policy path."""
+    key = str(name)
+    if key.lower() in HEURISTICS:
+        return HEURISTICS[key.lower()]()
+    from psto_mj.policies.learned import LearnedPolicy
+
+    if key.lower() == LEARNED_NAME:
+        return LearnedPolicy()
+    path = Path(key).expanduser()
+    if path.suffix.lower() in (".pt", ".onnx") or path.exists():
+        if not path.is_file():
+            raise FileNotFoundError(f"policy file {path} does not exist")
+        policy = LearnedPolicy(path)
+        policy.name = path.stem
+        return policy
+    raise ValueError(
+        f"unknown controller {key!r}; choose one of {', '.join(controller_names())} or give the path of a "
+        ".pt checkpoint or .onnx policy"
+    )
 
 
-__all__ = ["Controller", "controller_names", "make_controller"]
+__all__ = ["Controller", "controller_help", "controller_names", "make_controller"]

@@ -212,43 +212,49 @@ class RadioLink:
             raise ValueError(f"RadioLink.send subjects={subjects.tolist()} must be >= 0")
         if not (np.isfinite(states).all() and np.isfinite(stamps).all()):
             raise ValueError("RadioLink.send pos/vel/stamps are not finite")
-        return self._send(t, senders, subjects, states, stamps)
+        payload = np.empty((k, _NCOL))
+        payload[:, _STAMP] = stamps
+        payload[:, 2:8] = states
+        payload[:, _SEND] = senders
+        payload[:, _SUBJ] = subjects
+        return self._transmit(t, payload, senders)
 
-    def _send(self, t: float, senders: np.ndarray, subjects, states: np.ndarray, stamps) -> np.ndarray:
+    def _transmit(self, t: float, payload: np.ndarray, senders: np.ndarray) -> np.ndarray:
+        """Send the messages of ``payload`` (K, _NCOL; stamp, state, sender and subject columns
+        filled, not modified) from ``senders`` (K,); returns the transmitted mask."""
         if not t >= self._now:  # also rejects NaN
             raise ValueError(f"RadioLink.send t={t!r} is earlier than a previous send at t={self._now!r}")
         self._now = t
         k = senders.shape[0]
         if k == 0:
             return np.zeros(0, dtype=bool)
-        payload = np.empty((k, _NCOL))
-        payload[:, _STAMP] = stamps
-        payload[:, 2:8] = states
-        payload[:, _SEND] = senders
-        payload[:, _SUBJ] = subjects
         cfg = self.cfg
         if cfg.enabled:
             last = self._last_tx
             may = (t - last >= self._period - _PERIOD_TOL) | (last == t)  # per node
             sent = may[senders]
-            if sent.all():
+            if np.count_nonzero(sent) == k:  # count_nonzero: no Python-level wrapper, unlike .all()
                 last[senders] = t
             else:
-                last[senders[sent]] = t
+                senders = senders[sent]
+                last[senders] = t
                 payload = payload[sent]
             if cfg.position_noise > 0.0 or cfg.velocity_noise > 0.0:
+                payload = payload.copy()
                 payload[:, 2:8] += self.rng.standard_normal((payload.shape[0], 6)) * self._noise
         else:
             sent = np.ones(k, dtype=bool)
-        nrecv = self.num_nodes - 1
-        rows = np.repeat(payload, nrecv, axis=0)
-        rows[:, _RECV] = self._receivers[payload[:, _SEND].astype(np.intp)].reshape(-1)
+        rows = payload.repeat(self.num_nodes - 1, axis=0)
+        rows[:, _RECV] = self._receivers.take(senders, axis=0).ravel()
         if cfg.enabled:
             m = rows.shape[0]
             # Draw loss and latency for every pair, lost or not, so the stream stays aligned.
             kept = self.rng.random(m) >= cfg.loss if cfg.loss > 0.0 else slice(None)
-            latency = cfg.latency_mean + cfg.latency_jitter * self.rng.standard_normal(m)
-            rows[:, _ARR] = t + np.maximum(latency, 0.0)
+            latency = self.rng.standard_normal(m)
+            latency *= cfg.latency_jitter
+            latency += cfg.latency_mean
+            np.maximum(latency, 0.0, out=latency)
+            rows[:, _ARR] = latency + t
             rows = rows[kept]
         else:
             rows[:, _ARR] = t
@@ -266,7 +272,7 @@ class RadioLink:
         if not pend.shape[0]:
             return pend
         due = pend[:, _ARR] <= t
-        if not due.any():
+        if not np.count_nonzero(due):
             return pend[:0]
         out = pend[due]
         self._pending = pend[~due]
@@ -317,9 +323,10 @@ class TrackBank:
         self._post = np.array([self._rp, self._rv, self._rv])
         self._c0 = np.array([cfg.initial_position_std**2, 0.0, cfg.initial_velocity_std**2])
         self._s = np.zeros((self.num_tracks, _NSTATE))
+        self._s[:, _T] = -np.inf
         self.x = self._s[:, _X]
         self.stamp = self._s[:, _T]
-        self.stamp[:] = -np.inf
+        self.x.flags.writeable = self.stamp.flags.writeable = False  # the filters own them
         self.out_of_sequence = np.zeros(self.num_tracks, dtype=np.int64)
 
     @staticmethod
@@ -345,7 +352,7 @@ class TrackBank:
     def reset(self) -> None:
         """Forget every track."""
         self._s[:] = 0.0
-        self.stamp[:] = -np.inf
+        self._s[:, _T] = -np.inf
         self.out_of_sequence[:] = 0
 
     def _inputs(self, track_ids, stamps, pos, vel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -376,7 +383,7 @@ class TrackBank:
         m = ids.shape[0]
         if m == 0:
             return np.zeros(0, dtype=bool)
-        if np.bincount(ids).max() == 1:  # the common case: one batch of distinct tracks
+        if not np.count_nonzero(np.bincount(ids) > 1):  # the common case: one batch of distinct tracks
             return self._update_distinct(ids, s, z)
         # rank[k] = how many earlier measurements in this call hit the same track; rank r is a
         # batch of distinct tracks, and rounds r = 0, 1, ... reproduce the sequential order.
@@ -393,7 +400,7 @@ class TrackBank:
     def _update_distinct(self, ids: np.ndarray, s: np.ndarray, z: np.ndarray) -> np.ndarray:
         dt = s - self.stamp.take(ids)  # +inf for uninitialised tracks
         ok = (dt >= 0.0) & (dt < np.inf)
-        if ok.all():
+        if np.count_nonzero(ok) == ids.shape[0]:
             self._kalman(ids, s, dt, z)
             return ok
         fresh = dt == np.inf
@@ -480,13 +487,13 @@ class TrackBank:
 class SharedEstimate(NamedTuple):
     """Output of :meth:`SharedStateEstimator.step` at time t, for N pursuers.
 
-    Invalid entries (never heard of, or nothing accepted for ``max_age``) are zero; use the masks.
-    Ages are t minus the stamp of the newest accepted measurement (inf if none, 0 on the diagonal).
+    ``teammates[i, j]`` is pursuer i's estimate of pursuer j's (pos, vel) extrapolated to t, and
+    ``teammates[i, i]`` is pursuer i's own state as given. Invalid entries (never heard of, or
+    nothing accepted for ``max_age``) are zero; use the masks. Ages are t minus the stamp of the
+    newest accepted measurement (inf if none, 0 on the diagonal).
     """
 
-    teammates: (
-        np.ndarray
-    )  # (N, N, 6): [i, j] = pursuer i's estimate of pursuer j (pos, vel); [i, i] = own state
+    teammates: np.ndarray  # (N, N, 6)
     teammates_valid: np.ndarray  # (N, N) bool, diagonal True
     teammates_age: np.ndarray  # (N, N) s
     evader: np.ndarray  # (N, 6): pursuer i's estimate of the evader
@@ -517,7 +524,10 @@ class SharedStateEstimator:
         self._ideal = not link_cfg.enabled
         self._nodes = np.arange(n)
         self._evader_tracks = self._nodes * (n + 1) + n
-        self._subjects = np.concatenate([self._nodes, np.full(n, n)])  # own states, then evader relays
+        self._self_tracks = self._nodes * (n + 2)  # track (i, i): unused, overwritten with the own state
+        self._payload = np.zeros((2 * n, _NCOL))  # link rows: own states, then evader observations
+        self._payload[:n, _SEND] = self._payload[:n, _SUBJ] = self._nodes
+        self._payload[n:, _SUBJ] = n
         self._t = -np.inf
 
     def reset(self) -> None:
@@ -549,7 +559,7 @@ class SharedStateEstimator:
         own = np.asarray(own_states, dtype=np.float64)
         if own.shape != (n, 6):
             raise ValueError(f"own_states has shape {own.shape}; expected ({n}, 6)")
-        if not np.isfinite(own).all():
+        if np.count_nonzero(np.isfinite(own)) != 6 * n:
             bad = np.flatnonzero(~np.isfinite(own).all(axis=1)).tolist()
             raise ValueError(f"own_states is not finite for pursuers {bad}")
         observed = np.asarray(evader_observed, dtype=bool)
@@ -557,44 +567,40 @@ class SharedStateEstimator:
             if observed.ndim:
                 raise ValueError(f"evader_observed has shape {observed.shape}; expected () or ({n},)")
             observed = np.full(n, bool(observed))
-        observers = self._nodes[observed]
-        k = observers.shape[0]
-        senders, states = self._nodes, own
+        k = np.count_nonzero(observed)
+        # One payload row per message: own states, then the observers' evader observations, which
+        # double as the observers' own (undelayed) measurement rows with receiver = observer.
+        payload = self._payload[: n + k].copy()
+        payload[:, _STAMP] = t
+        payload[:n, 2:8] = own
         if k:
             if evader_state is None:
                 raise ValueError("evader_observed is set but evader_state is None")
             ev = np.asarray(evader_state, dtype=np.float64)
-            if ev.shape not in ((6,), (n, 6)):
+            if ev.shape == (n, 6):
+                ev = ev[observed]
+            elif ev.shape != (6,):
                 raise ValueError(f"evader_state has shape {ev.shape}; expected (6,) or ({n}, 6)")
-            ev = np.repeat(ev[None], k, axis=0) if ev.ndim == 1 else ev[observers]
-            if not np.isfinite(ev).all():
+            payload[n:, 2:8] = ev
+            if np.count_nonzero(np.isfinite(payload[n:, 2:8])) != 6 * k:
                 raise ValueError("evader_state is not finite")
-            senders = np.concatenate([senders, observers])
-            states = np.concatenate([own, ev])
+            payload[n:, _SEND] = payload[n:, _RECV] = self._nodes[observed]
         self._t = t
-        self.link._send(t, senders, self._subjects[: n + k], states, t)
+        self.link._transmit(t, payload, payload[:, _SEND].astype(np.intp))
 
         rows = self.link._deliver(t)
-        subject = rows[:, _SUBJ]
-        receiver = rows[:, _RECV].astype(np.intp)
         if k:  # observers drop evader relays, then add their own observation (see class doc)
-            keep = ~((subject == n) & observed[receiver])
-            rows, subject, receiver = rows[keep], subject[keep], receiver[keep]
-        ids = receiver * (n + 1) + subject.astype(np.intp)
-        stamps, z = rows[:, _STAMP], rows[:, 2:8]
-        if k:
-            ids = np.concatenate([ids, self._evader_tracks[observers]])
-            stamps = np.concatenate([stamps, np.full(k, t)])
-            z = np.concatenate([z, ev])
-        if ids.shape[0]:
-            (self.bank._set if self._ideal else self.bank._update)(ids, stamps, z)
+            relay_to_observer = (rows[:, _SUBJ] == n) & observed[rows[:, _RECV].astype(np.intp)]
+            rows = np.concatenate([rows[~relay_to_observer], payload[n:]])
+        if rows.shape[0]:
+            ids = (rows[:, _RECV] * (n + 1) + rows[:, _SUBJ]).astype(np.intp)
+            (self.bank._set if self._ideal else self.bank._update)(ids, rows[:, _STAMP], rows[:, 2:8])
 
         x, age, valid = self.bank._predict(t)
         x *= valid[:, None]  # invalid entries read 0 (x is finite: inputs are checked)
+        self_rows = self._self_tracks
+        x[self_rows] = own
+        valid[self_rows] = True
+        age[self_rows] = 0.0
         est, valid, age = x.reshape(n, n + 1, 6), valid.reshape(n, n + 1), age.reshape(n, n + 1)
-        team, team_valid, team_age = est[:, :n], valid[:, :n], age[:, :n]
-        nodes = self._nodes
-        team[nodes, nodes] = own
-        team_valid[nodes, nodes] = True
-        team_age[nodes, nodes] = 0.0
-        return SharedEstimate(team, team_valid, team_age, est[:, n], valid[:, n], age[:, n])
+        return SharedEstimate(est[:, :n], valid[:, :n], age[:, :n], est[:, n], valid[:, n], age[:, n])

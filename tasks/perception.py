@@ -3,11 +3,9 @@
 Pipeline per pursuer i (SPEC sections 3-6): its LiDAR cloud in the body frame; the evader is
 observed when it is within LiDAR range and line of sight of i, and every observation is
 shared over the lossy, delayed link, where Kalman filters fuse and extrapolate it to now;
-teammates' own broadcasts go through the same link. The effective evader position is the
-estimate when i has a live track, else the previous prediction (the paper's eq. 4); the
-predictor turns its history into ``horizon`` waypoints; teammates are extrapolated at
-constant velocity (eq. 9). Everything is moved into i's body frame (eq. 5) and encoded by
-:func:`psto_mj.psto.encode_batch`, the same encoder the log replay and deployment use.
+teammates' own broadcasts go through the same link. The rest (effective evader position,
+prediction, teammate extrapolation, body frame, PSTO) is :class:`psto_mj.pipeline.IntentEncoder`,
+which the log replay and deployment run unchanged.
 """
 
 from __future__ import annotations
@@ -16,9 +14,7 @@ import mujoco
 import numpy as np
 
 from psto_mj.comms import SharedStateEstimator
-from psto_mj.geometry import quat_to_mat, world_to_body
-from psto_mj.predictor import make_predictor
-from psto_mj.psto import encode_batch, extrapolate_constant_velocity
+from psto_mj.pipeline import IntentEncoder, proprio_vector
 from psto_mj.tasks.config import TaskConfig
 from psto_mj.tasks.lidar import LIDAR_OFFSET, Lidar
 
@@ -38,7 +34,7 @@ class Perception:
         self.config = config
         self.lidar = lidar
         self.n = config.num_pursuers
-        self.predictor = make_predictor(config.predictor, config.psto.horizon, config.control_dt)
+        self.intent = IntentEncoder(self.n, config.psto, config.predictor)
         self._los_geomid = np.zeros(1, dtype=np.int32)
         self.reset(np.random.default_rng(0))
 
@@ -47,8 +43,7 @@ class Perception:
         cfg = self.config
         self.estimator = SharedStateEstimator(self.n, cfg.link, cfg.tracker, rng)
         self.lidar.reset(rng)
-        self.predictor.reset(self.n)
-        self._prev_pred: np.ndarray | None = None  # (N, K, 3) world
+        self.intent.reset()
         self._t = -np.inf
 
     def update(
@@ -82,33 +77,7 @@ class Perception:
             own = own + rng.normal(0.0, std, own.shape)
             ev_obs = ev_obs + rng.normal(0.0, std, ev_obs.shape)
         est = self.estimator.step(t, own, ev_obs, observed)
-
-        # Effective evader position (eq. 4): live estimate, else the previous prediction.
-        p_eff = np.full((n, 3), np.nan)
-        p_eff[est.evader_valid] = est.evader[est.evader_valid, :3]
-        if self._prev_pred is not None:
-            stale = ~est.evader_valid & np.isfinite(self._prev_pred[:, 0, 0])
-            p_eff[stale] = self._prev_pred[stale, 0]
-        future = self.predictor.step(p_eff, est.evader[:, 3:6], est.evader_valid)
-        self._prev_pred = future
-        evader_world = np.concatenate([p_eff[:, None], future], axis=1)  # (N, K+1, 3)
-
-        horizon = cfg.psto.horizon
-        mates = np.full((n, max(n - 1, 0), horizon + 1, 3), np.nan)
-        for i in range(n):
-            others = [j for j in range(n) if j != i]
-            if not others:
-                continue
-            ok = est.teammates_valid[i, others]
-            traj = extrapolate_constant_velocity(
-                est.teammates[i, others, :3], est.teammates[i, others, 3:6], horizon, cfg.control_dt
-            )
-            traj[~ok] = np.nan
-            mates[i] = traj
-        body_pos, body_quat = pos[:n], quat[:n]
-        evader_body = world_to_body(evader_world, body_pos, body_quat)
-        mates_body = world_to_body(mates.reshape(n, -1, 3), body_pos, body_quat).reshape(mates.shape)
-        psto = encode_batch(clouds, evader_body, mates_body, cfg.psto)
+        psto, evader_world = self.intent.step(clouds, pos[:n], quat[:n], est)
 
         team = est.teammates.astype(np.float32)
         team[~est.teammates_valid] = np.nan
@@ -144,17 +113,14 @@ class Perception:
     def proprio(
         self, state: dict[str, np.ndarray], prev_action: np.ndarray, rng: np.random.Generator
     ) -> np.ndarray:
-        """(N, 12): quaternion (w, x, y, z), body linear velocity, body rates, previous action."""
+        """(N, 12) proprioception (see :func:`psto_mj.pipeline.proprio_vector`), with the
+        randomisation's sensor noise when it is enabled."""
         n = self.n
-        quat = state["quat"][:n].copy()
-        rot = quat_to_mat(quat)
-        v_body = np.einsum("nji,nj->ni", rot, state["vel"][:n])
-        omega = state["omega"][:n].copy()
+        out = proprio_vector(state["quat"][:n], state["vel"][:n], state["omega"][:n], prev_action)
         rnd = self.config.randomization
         if rnd.enabled:
             q_std, v_std, w_std = rnd.proprio_noise
-            quat += rng.normal(0.0, q_std, quat.shape)
-            quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-            v_body += rng.normal(0.0, v_std, v_body.shape)
-            omega += rng.normal(0.0, w_std, omega.shape)
-        return np.hstack([quat, v_body, omega, prev_action]).astype(np.float32)
+            std = np.r_[np.full(4, q_std), np.full(3, v_std), np.full(3, w_std), np.zeros(2)]
+            out = out + rng.normal(0.0, std, out.shape).astype(np.float32)
+            out[:, :4] /= np.linalg.norm(out[:, :4], axis=1, keepdims=True)
+        return out

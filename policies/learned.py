@@ -1,0 +1,223 @@
+"""Trained PSTO policies as controllers: load a checkpoint (.pt) or an ONNX export (.onnx).
+
+A checkpoint written by ``python -m psto_mj.train`` holds the actor's weights and
+architecture, the PSTO encoder configuration it was trained with and the training task
+configuration; an ONNX export carries the same information in its metadata. Both act with
+the Beta distribution's mean (deterministic), mapped to body-frame velocities in m/s.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import warnings
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from psto_mj.policies.actor import PSTOActor, actor_obs_example
+from psto_mj.policies.base import Controller
+from psto_mj.psto import PSTOConfig
+
+CHECKPOINT_FORMAT = "psto_mj.checkpoint"
+ONNX_METADATA_KEY = "psto_mj"
+SHIPPED_POLICY = "psto_policy.pt"
+DEFAULT_ACTOR_CFG: dict[str, Any] = {
+    "hidden_dims": [256, 128],
+    "activation": "elu",
+    "encoder": {"channels": [8, 16]},
+}
+
+
+class PolicyLoadError(ValueError):
+    """A file is not a usable psto_mj policy (wrong format, architecture or corrupt)."""
+
+
+def beta_distribution_cfg(max_speed: float) -> dict[str, Any]:
+    """rsl-rl distribution config: Beta samples in [0, 1]^2 scaled to [-v_max, v_max]^2 (the env
+    then limits the norm to v_max)."""
+    return {
+        "class_name": "rsl_rl.modules.distribution:BetaDistribution",
+        "action_range": (-max_speed, max_speed),
+    }
+
+
+def build_actor(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> PSTOActor:
+    """The actor network exactly as training builds it (through rsl-rl) for these settings."""
+    obs = actor_obs_example(psto.rows, psto.cols)
+    groups = {"actor": ["psto", "proprio"]}
+    cfg = {k: v for k, v in actor_cfg.items() if k != "class_name"}
+    cfg.setdefault("distribution_cfg", beta_distribution_cfg(max_speed))
+    with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints a note about shared encoders
+        return PSTOActor(obs, groups, "actor", 2, **cfg)
+
+
+def shipped_policy_path() -> Path:
+    """Where the trained policy that ships with the package lives."""
+    return Path(str(resources.files("psto_mj") / "data" / SHIPPED_POLICY))
+
+
+class LearnedPolicy(Controller):
+    """A trained actor as a :class:`Controller`.
+
+    Args:
+        path: a checkpoint (``.pt``) or ONNX file; ``None`` loads the policy shipped with the package.
+    """
+
+    name = "psto"
+
+    def __init__(self, path: str | Path | None = None) -> None:
+        self.path = Path(path) if path is not None else shipped_policy_path()
+        if not self.path.is_file():
+            hint = " (no trained policy ships with this build; train one with python -m psto_mj.train)"
+            raise FileNotFoundError(
+                f"policy file {self.path} does not exist" + (hint if path is None else "")
+            )
+        self._session = None
+        if self.path.suffix.lower() == ".onnx":
+            self._load_onnx()
+        else:
+            self._load_checkpoint()
+
+    @classmethod
+    def untrained(
+        cls, seed: int = 0, psto: PSTOConfig | None = None, max_speed: float = 0.8
+    ) -> LearnedPolicy:
+        """An actor with freshly initialised weights from ``seed`` (for pipelines that need a policy
+        before one is trained); it warns, because its actions mean nothing."""
+        warnings.warn(
+            "using an untrained actor (fixed seed); its actions are not a trained policy", stacklevel=2
+        )
+        self = cls.__new__(cls)
+        self.path, self._session = None, None
+        self.psto = psto or PSTOConfig()
+        self.max_speed = max_speed
+        self.actor_cfg = DEFAULT_ACTOR_CFG
+        self.meta = {}
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            self.actor = build_actor(self.actor_cfg, self.psto, max_speed).eval()
+        return self
+
+    def _load_checkpoint(self) -> None:
+        try:
+            data = torch.load(self.path, map_location="cpu", weights_only=False)
+        except Exception as err:  # torch raises many types for a damaged file
+            raise PolicyLoadError(
+                f"{self.path} is not a readable checkpoint (corrupt or truncated?): {err}"
+            ) from err
+        if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+            raise PolicyLoadError(
+                f"{self.path} is not a psto_mj checkpoint (no format={CHECKPOINT_FORMAT!r}); "
+                "pass a file written by python -m psto_mj.train or its ONNX export"
+            )
+        missing = [k for k in ("actor_cfg", "actor_state_dict", "psto", "max_speed") if k not in data]
+        if missing:
+            raise PolicyLoadError(
+                f"{self.path} lacks {', '.join(missing)}; it was not written by psto_mj.train"
+            )
+        self.psto = PSTOConfig(**data["psto"])
+        self.max_speed = float(data["max_speed"])
+        self.actor_cfg = data["actor_cfg"]
+        self.meta = {k: data.get(k) for k in ("iteration", "stage", "task", "samples") if k in data}
+        try:
+            actor = build_actor(self.actor_cfg, self.psto, self.max_speed)
+            actor.load_state_dict(data["actor_state_dict"])
+        except (RuntimeError, TypeError, ValueError) as err:
+            raise PolicyLoadError(
+                f"{self.path}: the weights do not fit the actor architecture {self.actor_cfg} "
+                f"(a checkpoint from another architecture or version?): {str(err).splitlines()[0]}"
+            ) from err
+        self.actor = actor.eval()
+
+    def _load_onnx(self) -> None:
+        import onnx
+        import onnxruntime as ort
+
+        try:
+            model = onnx.load(str(self.path))
+        except Exception as err:
+            raise PolicyLoadError(f"{self.path} is not a readable ONNX file: {err}") from err
+        meta = {p.key: p.value for p in model.metadata_props}
+        if ONNX_METADATA_KEY not in meta:
+            raise PolicyLoadError(
+                f"{self.path} is an ONNX file but not a psto_mj policy export (no metadata)"
+            )
+        info = json.loads(meta[ONNX_METADATA_KEY])
+        self.psto = PSTOConfig(**info["psto"])
+        self.max_speed = float(info["max_speed"])
+        self.actor_cfg = info.get("actor_cfg", {})
+        self.meta = info
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1
+        self._session = ort.InferenceSession(
+            model.SerializeToString(), opts, providers=["CPUExecutionProvider"]
+        )
+
+    def act_arrays(self, psto: np.ndarray, proprio: np.ndarray) -> np.ndarray:
+        """Velocity commands (N, 2) for PSTO (N, 2, rows, cols) and proprioception (N, 12)."""
+        psto = np.ascontiguousarray(psto, dtype=np.float32)
+        proprio = np.ascontiguousarray(proprio, dtype=np.float32)
+        expected = (self.psto.rows, self.psto.cols)
+        if psto.ndim != 4 or psto.shape[1:] != (2, *expected) or proprio.shape != (psto.shape[0], 12):
+            raise ValueError(
+                f"policy expects psto (N, 2, {expected[0]}, {expected[1]}) and proprio (N, 12), "
+                f"got {psto.shape} and {proprio.shape}"
+            )
+        if self._session is not None:
+            return self._session.run(None, {"obs": proprio, "psto": psto})[0].astype(np.float64)
+        with torch.inference_mode():
+            return self._plain(torch.from_numpy(proprio), torch.from_numpy(psto)).numpy().astype(np.float64)
+
+    @property
+    def _plain(self) -> torch.nn.Module:
+        """The actor on plain tensors (proprio, psto), without TensorDict overhead per call."""
+        if getattr(self, "_plain_module", None) is None:
+            self._plain_module = self.actor.as_onnx(verbose=False).eval()
+        return self._plain_module
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self.act_arrays(obs["psto"], obs["proprio"])
+
+    def export_onnx(self, path: str | Path) -> Path:
+        """Write this actor as ONNX (inputs ``obs`` = proprio (N, 12), ``psto``; output ``actions``)
+        with the encoder configuration in its metadata."""
+        import dataclasses
+
+        import onnx
+
+        if self._session is not None:
+            raise ValueError("this policy was loaded from ONNX already")
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        wrapper = self.actor.as_onnx(verbose=False).eval()
+        tmp = path.with_suffix(".tmp.onnx")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation chatter
+            torch.onnx.export(
+                wrapper,
+                wrapper.get_dummy_inputs(),
+                str(tmp),
+                export_params=True,
+                opset_version=18,
+                input_names=wrapper.input_names,
+                output_names=wrapper.output_names,
+                dynamic_axes={"obs": {0: "batch"}, "psto": {0: "batch"}, "actions": {0: "batch"}},
+                dynamo=False,
+            )
+        model = onnx.load(str(tmp))
+        info = {
+            "psto": dataclasses.asdict(self.psto),
+            "max_speed": self.max_speed,
+            "actor_cfg": self.actor_cfg,
+        }
+        info.update({k: v for k, v in self.meta.items() if k in ("iteration", "stage", "samples")})
+        entry = model.metadata_props.add()
+        entry.key, entry.value = ONNX_METADATA_KEY, json.dumps(info)
+        onnx.save(model, str(tmp))
+        tmp.replace(path)
+        return path

@@ -1,0 +1,79 @@
+"""From shared state estimates and LiDAR clouds to policy inputs (no MuJoCo).
+
+One implementation for the simulator (:mod:`psto_mj.tasks.perception`), the log replay
+(:mod:`psto_mj.sim2real.replay`) and deployment: the effective evader position (eq. 4), the
+evader predictor, constant-velocity teammate extrapolation (eq. 9), the world-to-body
+transform (eq. 5), the PSTO encoder, and the proprioceptive vector.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from psto_mj.comms import SharedEstimate
+from psto_mj.geometry import quat_to_mat, world_to_body
+from psto_mj.predictor import make_predictor
+from psto_mj.psto import PSTOConfig, encode_batch, extrapolate_constant_velocity
+
+
+class IntentEncoder:
+    """PSTO observations of a team of pursuers, one call per policy step.
+
+    Args:
+        num_pursuers: team size N.
+        psto: encoder configuration (``horizon`` and ``step_dt`` set the predictions).
+        predictor: evader predictor name (see :func:`psto_mj.predictor.make_predictor`).
+    """
+
+    def __init__(self, num_pursuers: int, psto: PSTOConfig, predictor: str = "cv") -> None:
+        self.n = num_pursuers
+        self.cfg = psto
+        self.predictor = make_predictor(predictor, psto.horizon, psto.step_dt)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the prediction history (new episode or new log)."""
+        self.predictor.reset(self.n)
+        self._prev_pred: np.ndarray | None = None
+
+    def step(
+        self, clouds: list[np.ndarray], pos: np.ndarray, quat: np.ndarray, est: SharedEstimate
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """PSTO (N, 2, rows, cols) float32 and the evader trajectory (N, K+1, 3) used, world frame.
+
+        ``clouds``: each pursuer's body-frame cloud; ``pos`` / ``quat``: each pursuer's own pose
+        (N, 3) / (N, 4); ``est``: what each pursuer knows of teammates and evader.
+        """
+        n, cfg = self.n, self.cfg
+        # Effective evader position (eq. 4): the live estimate, else the previous prediction.
+        p_eff = np.full((n, 3), np.nan)
+        p_eff[est.evader_valid] = est.evader[est.evader_valid, :3]
+        if self._prev_pred is not None:
+            stale = ~est.evader_valid & np.isfinite(self._prev_pred[:, 0, 0])
+            p_eff[stale] = self._prev_pred[stale, 0]
+        future = self.predictor.step(p_eff, est.evader[:, 3:6], est.evader_valid)
+        self._prev_pred = future
+        evader_world = np.concatenate([p_eff[:, None], future], axis=1)
+
+        mates = np.full((n, max(n - 1, 0), cfg.horizon + 1, 3), np.nan)
+        for i in range(n):
+            others = [j for j in range(n) if j != i]
+            if others:
+                traj = extrapolate_constant_velocity(
+                    est.teammates[i, others, :3], est.teammates[i, others, 3:6], cfg.horizon, cfg.step_dt
+                )
+                traj[~est.teammates_valid[i, others]] = np.nan
+                mates[i] = traj
+        evader_body = world_to_body(evader_world, pos, quat)
+        mates_body = world_to_body(mates.reshape(n, -1, 3), pos, quat).reshape(mates.shape)
+        return encode_batch(clouds, evader_body, mates_body, cfg), evader_world
+
+
+def proprio_vector(
+    quat: np.ndarray, vel_world: np.ndarray, omega_body: np.ndarray, prev_action: np.ndarray
+) -> np.ndarray:
+    """(N, 12) float32: attitude quaternion (w, x, y, z), body-frame linear velocity, body rates,
+    previous action (the paper's s_proprio)."""
+    rot = quat_to_mat(quat)
+    v_body = np.einsum("nji,nj->ni", rot, vel_world)
+    return np.hstack([quat, v_body, omega_body, prev_action]).astype(np.float32)
