@@ -21,7 +21,9 @@
   randomisation scales them per episode); implicitfast integrates the damping implicitly.
 
   Geoms: primitives only. Collision geoms sit in group 3 with contype 4 ("drone"); the
-  arena decides what they collide with. Visual geoms (group 2) never collide.
+  arena decides what they collide with. Visual geoms (group 2) never collide. The touch
+  sensor's site encloses the collision geoms, so any contact on the airframe registers; the
+  task reads it after every physics step to detect collisions.
 -->
 <mujoco model="quadrotor">
   <compiler autolimits="true" angle="radian"/>
@@ -73,6 +75,7 @@
 
       <site name="imu" pos="0 0 0"/>
       <site name="lidar" pos="0 0 0.09"/>
+      <site name="touch" type="box" size="0.29 0.33 0.07" pos="0 0 0.01"/>
       <site name="thrust_fl" pos="0.14 0.18 0.02"/>
       <site name="thrust_fr" pos="0.14 -0.18 0.02"/>
       <site name="thrust_rl" pos="-0.14 0.18 0.02"/>
@@ -93,5 +96,6 @@
     <accelerometer name="accelerometer" site="imu"/>
     <framequat name="framequat" objtype="site" objname="imu"/>
     <velocimeter name="velocimeter" site="imu"/>
+    <touch name="touch" site="touch"/>
   </sensor>
 </mujoco>

@@ -23,6 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
+from numpy.typing import ArrayLike
 
 __all__ = [
     "LinkConfig",
@@ -189,11 +190,11 @@ class RadioLink:
     def send(
         self,
         t: float,
-        senders: int | np.ndarray,
-        subjects: int | np.ndarray,
-        pos: np.ndarray,
-        vel: np.ndarray,
-        stamps: float | np.ndarray | None = None,
+        senders: ArrayLike,
+        subjects: ArrayLike,
+        pos: ArrayLike,
+        vel: ArrayLike,
+        stamps: ArrayLike | None = None,
     ) -> np.ndarray:
         """Offer K messages at time ``t``; returns a (K,) bool mask of those actually transmitted.
 
@@ -330,7 +331,7 @@ class TrackBank:
         self.out_of_sequence = np.zeros(self.num_tracks, dtype=np.int64)
 
     @staticmethod
-    def _full(pp, pv, vv) -> np.ndarray:
+    def _full(pp: ArrayLike, pv: ArrayLike, vv: ArrayLike) -> np.ndarray:
         p2 = np.stack([np.stack([pp, pv], -1), np.stack([pv, vv], -1)], -2)  # (..., 2, 2)
         return np.kron(p2, _EYE3)
 
@@ -355,7 +356,9 @@ class TrackBank:
         self._s[:, _T] = -np.inf
         self.out_of_sequence[:] = 0
 
-    def _inputs(self, track_ids, stamps, pos, vel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _inputs(
+        self, track_ids: ArrayLike, stamps: ArrayLike, pos: ArrayLike, vel: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ids = np.asarray(track_ids, dtype=np.intp).reshape(-1)
         m = ids.shape[0]
         s = np.asarray(stamps, dtype=np.float64).reshape(-1)
@@ -369,7 +372,7 @@ class TrackBank:
             raise ValueError(f"TrackBank measurement for tracks {ids[~finite].tolist()} is not finite")
         return ids, s, z
 
-    def update(self, track_ids, stamps, pos, vel) -> np.ndarray:
+    def update(self, track_ids: ArrayLike, stamps: ArrayLike, pos: ArrayLike, vel: ArrayLike) -> np.ndarray:
         """Fuse M measurements, processed in the given order; returns the (M,) accepted mask.
 
         ``track_ids`` (M,), ``stamps`` (M,) or scalar, ``pos``/``vel`` (M, 3). A track's first
@@ -442,7 +445,7 @@ class TrackBank:
         row[:, _T] = s
         self._s[ids] = row
 
-    def set_state(self, track_ids, stamps, pos, vel) -> None:
+    def set_state(self, track_ids: ArrayLike, stamps: ArrayLike, pos: ArrayLike, vel: ArrayLike) -> None:
         """Overwrite tracks with exact states (x = z, P = P0, time = stamp), no filtering and no
         sequence check; the ideal link uses it. With repeated ids the last measurement wins."""
         self._set(*self._inputs(track_ids, stamps, pos, vel))
@@ -539,9 +542,9 @@ class SharedStateEstimator:
     def step(
         self,
         t: float,
-        own_states: np.ndarray,
-        evader_state: np.ndarray | None = None,
-        evader_observed: bool | np.ndarray = False,
+        own_states: ArrayLike,
+        evader_state: ArrayLike | None = None,
+        evader_observed: bool | ArrayLike = False,
     ) -> SharedEstimate:
         """Advance to time ``t`` (strictly increasing; once per control step) and estimate.
 

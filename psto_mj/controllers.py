@@ -75,11 +75,12 @@ class ControllerConfig:
     """Horizontal velocity I gain, 1/s^2."""
     i_limit_xy: float = 1.5
     """Clamp on the horizontal integral term, m/s^2."""
-    kp_z: float = 4.0
-    """Altitude P gain, 1/s^2."""
-    kd_z: float = 3.2
+    kp_z: float = 8.0
+    """Altitude P gain, 1/s^2 (stiff: randomised airframes start up to 20 % off in thrust-to-weight,
+    and the altitude integral needs ~1 s to absorb that)."""
+    kd_z: float = 5.5
     """Altitude D gain (on vertical speed), 1/s."""
-    ki_z: float = 1.5
+    ki_z: float = 4.0
     """Altitude I gain, 1/s^3."""
     i_limit_z: float = 3.0
     """Clamp on the altitude integral term, m/s^2."""
@@ -308,28 +309,12 @@ def _kernel(pos, quat, vel, omega, v_ref, z_ref, yaw_ref, prm, int_v, int_w, dt,
 
 
 @numba.njit(cache=True)
-def _gather_step_scatter(
-    qpos,
-    qvel,
-    qadr,
-    vadr,
-    ctrl,
-    cadr,
-    v_ref,
-    z_ref,
-    yaw_ref,
-    prm,
-    int_v,
-    int_w,
-    dt,
-    pos,
-    quat,
-    vel,
-    omega,
-    thrust,
-    sat,
-) -> None:
-    """Read free-joint states out of MuJoCo's flat arrays, run the cascade, write ctrl."""
+def _gather_step_scatter(qpos, qvel, ctrl, state) -> None:
+    """Read free-joint states out of MuJoCo's flat arrays, run the cascade, write ctrl.
+
+    ``state`` is :attr:`CascadedController.kernel_state` (addresses, setpoints, gains,
+    integrators and scratch arrays)."""
+    qadr, vadr, cadr, v_ref, z_ref, yaw_ref, prm, int_v, int_w, dt, pos, quat, vel, omega, thrust, sat = state
     for i in range(qadr.shape[0]):
         a, b = qadr[i], vadr[i]
         for k in range(3):
@@ -380,7 +365,7 @@ class CascadedController:
         self._pos, self._quat = np.zeros((n, 3)), np.zeros((n, 4))
         self._vel, self._omega = np.zeros((n, 3)), np.zeros((n, 3))
         self._thrust = np.zeros((n, 4))
-        self._adr: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.kernel_state: tuple | None = None
 
     def reset(self, z_ref: np.ndarray | float, yaw_ref: np.ndarray | float = 0.0) -> None:
         """Clear integrators and set the altitude and yaw references."""
@@ -431,22 +416,11 @@ class CascadedController:
 
     def bind_mujoco_layout(self, qpos_adr: np.ndarray, qvel_adr: np.ndarray, ctrl_adr: np.ndarray) -> None:
         """Remember where each drone's free joint and first rotor sit in qpos / qvel / ctrl."""
-        arrays = tuple(
-            np.asarray(a, dtype=np.int64).reshape(self.num_drones) for a in (qpos_adr, qvel_adr, ctrl_adr)
-        )
-        self._adr = arrays  # type: ignore[assignment]
-
-    def step_mujoco_arrays(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray) -> None:
-        """Fast path: read the states from MuJoCo's flat arrays and write rotor thrusts into ``ctrl``."""
-        if self._adr is None:
-            raise RuntimeError("call bind_mujoco_layout() before step_mujoco_arrays()")
-        qadr, vadr, cadr = self._adr
-        _gather_step_scatter(
-            qpos,
-            qvel,
+        n = self.num_drones
+        qadr, vadr, cadr = (np.asarray(a, dtype=np.int64).reshape(n) for a in (qpos_adr, qvel_adr, ctrl_adr))
+        self.kernel_state = (
             qadr,
             vadr,
-            ctrl,
             cadr,
             self.v_ref,
             self.z_ref,
@@ -462,6 +436,12 @@ class CascadedController:
             self._thrust,
             self.saturated,
         )
+
+    def step_mujoco_arrays(self, qpos: np.ndarray, qvel: np.ndarray, ctrl: np.ndarray) -> None:
+        """Fast path: read the states from MuJoCo's flat arrays and write rotor thrusts into ``ctrl``."""
+        if self.kernel_state is None:
+            raise RuntimeError("call bind_mujoco_layout() before step_mujoco_arrays()")
+        _gather_step_scatter(qpos, qvel, ctrl, self.kernel_state)
 
     @property
     def hover_thrust(self) -> float:

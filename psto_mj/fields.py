@@ -2,14 +2,16 @@
 
 Repulsion is the negative gradient of Khatib's potential U = 1/2 eta (1/rho - 1/rho0)^2:
 F = eta (1/rho - 1/rho0) / rho^2 along the direction away from the obstacle, for rho < rho0.
-All functions are vectorised numpy on (..., 2) arrays.
+The functions are numba-compiled so that the evader's kernel can call them; from Python they
+take and return numpy arrays like any function.
 """
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from psto_mj.geometry import rot90, unit
+import numba
+import numpy as np
 
 MIN_CLEARANCE = 0.05
 """Clearances are floored here so the field stays finite when a body touches an obstacle, m."""
@@ -20,32 +22,61 @@ def eta_for_unit_force(rho_unit: float, rho0: float) -> float:
     return rho_unit**2 / (1.0 / rho_unit - 1.0 / rho0)
 
 
+@numba.njit(cache=True)
 def repulsion(clearance: np.ndarray, away: np.ndarray, eta: float, rho0: float) -> np.ndarray:
     """Summed repulsion (2,) from obstacles at ``clearance`` (K,) in unit directions ``away`` (K, 2)."""
-    rho = np.maximum(np.asarray(clearance, dtype=np.float64), MIN_CLEARANCE)
-    mag = np.where(rho < rho0, eta * (1.0 / rho - 1.0 / rho0) / rho**2, 0.0)
-    return (mag[:, None] * np.asarray(away, dtype=np.float64)).sum(axis=0) if len(mag) else np.zeros(2)
+    out = np.zeros(2)
+    for k in range(clearance.shape[0]):
+        rho = max(clearance[k], MIN_CLEARANCE)
+        if rho < rho0:
+            mag = eta * (1.0 / rho - 1.0 / rho0) / (rho * rho)
+            out[0] += mag * away[k, 0]
+            out[1] += mag * away[k, 1]
+    return out
 
 
+@numba.njit(cache=True)
 def wall_clearance(x: np.ndarray, radius: float, body_radius: float) -> tuple[float, np.ndarray]:
     """Clearance to the circular wall and the unit direction away from it (towards the centre)."""
-    r = float(np.linalg.norm(x))
-    away = -x / r if r > 1e-9 else np.zeros(2)
+    r = math.sqrt(x[0] * x[0] + x[1] * x[1])
+    away = np.zeros(2)
+    if r > 1e-9:
+        away[0], away[1] = -x[0] / r, -x[1] / r
     return radius - r - body_radius, away
 
 
+@numba.njit(cache=True)
 def box_clearance_dirs(x: np.ndarray, centers: np.ndarray, half: float, body_radius: float):
-    """Clearances (K,) from point ``x`` to axis-aligned square boxes and unit directions away (K, 2)."""
-    centers = np.asarray(centers, dtype=np.float64).reshape(-1, 2)
-    nearest = np.clip(x[None, :], centers - half, centers + half)
-    delta = x[None, :] - nearest
-    dist = np.linalg.norm(delta, axis=-1)
-    # Inside a box (dist 0) push out along the centre direction.
-    away = np.where(dist[:, None] > 1e-9, delta / np.maximum(dist, 1e-9)[:, None], unit(x[None, :] - centers))
-    return dist - body_radius, away
+    """Clearances (K,) from point ``x`` to axis-aligned square boxes (K, 2) and unit directions away (K, 2).
+
+    Inside a box (distance 0) the push is along the direction from the box centre.
+    """
+    k_n = centers.shape[0]
+    clear = np.empty(k_n)
+    away = np.zeros((k_n, 2))
+    for k in range(k_n):
+        nx = min(max(x[0], centers[k, 0] - half), centers[k, 0] + half)
+        ny = min(max(x[1], centers[k, 1] - half), centers[k, 1] + half)
+        dx, dy = x[0] - nx, x[1] - ny
+        dist = math.sqrt(dx * dx + dy * dy)
+        if dist <= 1e-9:
+            dx, dy = x[0] - centers[k, 0], x[1] - centers[k, 1]
+            norm = math.sqrt(dx * dx + dy * dy)
+            if norm > 1e-9:
+                away[k, 0], away[k, 1] = dx / norm, dy / norm
+        else:
+            away[k, 0], away[k, 1] = dx / dist, dy / dist
+        clear[k] = dist - body_radius
+    return clear, away
 
 
+@numba.njit(cache=True)
 def tangent(f_rep: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Unit tangent to a repulsion (rotated by +-90 deg), on the side closer to ``reference``."""
-    n = rot90(unit(f_rep))
-    return n if float(np.dot(n, reference)) >= 0 else -n
+    norm = math.sqrt(f_rep[0] * f_rep[0] + f_rep[1] * f_rep[1])
+    out = np.zeros(2)
+    if norm > 1e-12:
+        out[0], out[1] = -f_rep[1] / norm, f_rep[0] / norm
+        if out[0] * reference[0] + out[1] * reference[1] < 0.0:
+            out[0], out[1] = -out[0], -out[1]
+    return out

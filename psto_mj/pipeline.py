@@ -8,10 +8,11 @@ transform (eq. 5), the PSTO encoder, and the proprioceptive vector.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from psto_mj.comms import SharedEstimate
-from psto_mj.geometry import quat_to_mat, world_to_body
+from psto_mj.geometry import world_to_body
 from psto_mj.predictor import make_predictor
 from psto_mj.psto import PSTOConfig, encode_batch, extrapolate_constant_velocity
 
@@ -69,11 +70,32 @@ class IntentEncoder:
         return encode_batch(clouds, evader_body, mates_body, cfg), evader_world
 
 
+@numba.njit(cache=True)
+def _proprio_kernel(quat, vel, omega, prev_action, out) -> None:
+    for i in range(quat.shape[0]):
+        w, x, y, z = quat[i, 0], quat[i, 1], quat[i, 2], quat[i, 3]
+        vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+        # v_body = R^T v_world, R from the unit quaternion (w, x, y, z)
+        out[i, 4] = (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y + w * z) * vy + 2 * (x * z - w * y) * vz
+        out[i, 5] = 2 * (x * y - w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z + w * x) * vz
+        out[i, 6] = 2 * (x * z + w * y) * vx + 2 * (y * z - w * x) * vy + (1 - 2 * (x * x + y * y)) * vz
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = w, x, y, z
+        out[i, 7], out[i, 8], out[i, 9] = omega[i, 0], omega[i, 1], omega[i, 2]
+        out[i, 10], out[i, 11] = prev_action[i, 0], prev_action[i, 1]
+
+
 def proprio_vector(
     quat: np.ndarray, vel_world: np.ndarray, omega_body: np.ndarray, prev_action: np.ndarray
 ) -> np.ndarray:
     """(N, 12) float32: attitude quaternion (w, x, y, z), body-frame linear velocity, body rates,
     previous action (the paper's s_proprio)."""
-    rot = quat_to_mat(quat)
-    v_body = np.einsum("nji,nj->ni", rot, vel_world)
-    return np.hstack([quat, v_body, omega_body, prev_action]).astype(np.float32)
+    f64 = np.float64
+    out = np.empty((len(quat), 12), dtype=np.float32)
+    _proprio_kernel(
+        np.ascontiguousarray(quat, f64),
+        np.ascontiguousarray(vel_world, f64),
+        np.ascontiguousarray(omega_body, f64),
+        np.ascontiguousarray(prev_action, f64),
+        out,
+    )
+    return out

@@ -354,7 +354,7 @@ def _run(
     _encode_kernel(
         lidar, offsets, evader, team, float(cfg.r_max), float(cfg.v_evader), float(cfg.lambda_evader),
         float(cfg.v_teammate), float(cfg.lambda_teammate), *cfg._geometry, out,
-    )  # fmt: skip
+    )
     return out
 
 

@@ -39,6 +39,7 @@ def make_env(
     The action is a (num_pursuers, 2) array of body-frame planar velocity commands in m/s;
     ``env.task.outcome`` tells how an episode ended.
     """
+    from psto_mj.tasks.environment import PursuitEnvironment
     from psto_mj.tasks.pursuit import PursuitTask
 
     if config is None:
@@ -46,12 +47,14 @@ def make_env(
     elif overrides:
         config = apply_overrides(config, overrides)
     task = PursuitTask(config)
-    return composer.Environment(
+    return PursuitEnvironment(
         task,
         time_limit=float("inf"),  # the task ends episodes itself, with the outcome "timeout"
         random_state=seed,
         strip_singleton_obs_buffer_dim=True,
         raise_exception_on_physics_error=False,
+        recompile_mjcf_every_episode=False,  # obstacles move in initialize_episode instead
+        legacy_step=False,  # the task forwards kinematics itself after each control step
     )
 
 

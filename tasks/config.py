@@ -233,6 +233,9 @@ class TaskConfig:
     link: LinkConfig = field(default_factory=LinkConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     psto: PSTOConfig = field(default_factory=PSTOConfig)
+    perception: bool = True
+    """Off: no LiDAR, link or PSTO (zeros); teammate and evader estimates are the true states.
+    For flight-dynamics studies and the physics benchmark."""
     predictor: str = "cv"
     """Evader predictor: ``lstm`` (trained weights shipped with the package) or ``cv``
     (constant-velocity extrapolation of the Kalman estimate)."""

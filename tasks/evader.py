@@ -2,8 +2,9 @@
 
 Modes (shared/BASELINES.md, scaled to a 9 m arena), always at the evader's own speed:
 
-- **wander**: every pursuer far (panic below ``panic_wander``): a heading within +-90 deg
-  of the current one, held 1.0-1.4 s, bent away from walls and obstacles;
+- **wander**: every pursuer far (panic below ``panic_wander``, with a little hysteresis): a
+  heading within +-90 deg of the current one, held 1.0-1.4 s, bent away from walls and
+  obstacles and mirrored off them when it points into one;
 - **slip**: two pursuers within ``slip_radius`` and the evader reaches each one's projection
   on their bisector before that pursuer can close to the capture radius: dash between them;
 - **flee**: away from the pursuers within ``sense_radius`` (inverse-square weighted), plus
@@ -14,18 +15,139 @@ Modes (shared/BASELINES.md, scaled to a 9 m arena), always at the evader's own s
   the other side escapes better; repulsion is added back when clearance drops below
   ``wall_guard``.
 
-The evader is privileged: it sees true positions of pursuers and obstacle boxes.
+The evader is privileged: it sees true positions of pursuers and obstacle boxes. The policy
+runs once per control step in a numba kernel (it sits on the simulator's hot path).
 """
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 from psto_mj.fields import box_clearance_dirs, eta_for_unit_force, repulsion, wall_clearance
-from psto_mj.geometry import rot90, unit
 from psto_mj.tasks.config import EvaderConfig
 
 MODES = ("wander", "slip", "flee", "slide")
+# Kernel state vector: heading (2), wander direction (2), wander time left, sliding side, mode.
+_HEADING, _WANDER, _WANDER_LEFT, _SIDE, _MODE = 0, 2, 4, 5, 6
+PANIC_HYSTERESIS = 0.05
+
+
+@numba.njit(cache=True)
+def _unit(x: float, y: float) -> tuple[float, float]:
+    n = math.sqrt(x * x + y * y)
+    return (x / n, y / n) if n > 1e-9 else (0.0, 0.0)
+
+
+@numba.njit(cache=True)
+def _evader_kernel(x, v, pursuers, obstacles, prm, state, rand):
+    """One decision: returns (vx, vy, mode index); updates ``state`` in place.
+
+    prm: speed, arena radius, obstacle half size, capture radius, pursuer speed, dt,
+    sense radius, slip radius, rho0, eta, body radius, switch distance, panic threshold,
+    wall guard, wander hold low, wander hold high. rand: two uniforms in [0, 1).
+    """
+    speed, radius, half, r_cap, v_p, dt = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5]
+    r_s, r_slip, rho0, eta, body, d_switch = prm[6], prm[7], prm[8], prm[9], prm[10], prm[11]
+    panic_min, guard, hold_lo, hold_hi = prm[12], prm[13], prm[14], prm[15]
+
+    vn = math.sqrt(v[0] * v[0] + v[1] * v[1])
+    if vn > 0.2 * max(speed, 1e-6):
+        state[_HEADING], state[_HEADING + 1] = v[0] / vn, v[1] / vn
+    hx, hy = state[_HEADING], state[_HEADING + 1]
+
+    n = pursuers.shape[0]
+    dist = np.empty(n)
+    d_min = np.inf
+    for j in range(n):
+        dist[j] = math.sqrt((x[0] - pursuers[j, 0]) ** 2 + (x[1] - pursuers[j, 1]) ** 2)
+        d_min = min(d_min, dist[j])
+
+    clear_w, away_w = wall_clearance(x, radius, body)
+    clear_o, away_o = box_clearance_dirs(x, obstacles, half, body)
+    clear = np.empty(clear_o.shape[0] + 1)
+    away = np.empty((clear_o.shape[0] + 1, 2))
+    clear[0], away[0] = clear_w, away_w
+    clear[1:], away[1:] = clear_o, away_o
+    f_rep = repulsion(clear, away, eta, rho0)
+    min_clear = clear.min()
+
+    panic = (math.exp(1.0 - d_min / r_s) - 1.0) / (math.e - 1.0)
+    # Hysteresis: once wandering, keep wandering until panic clearly exceeds the threshold, so
+    # the evader does not dither between two modes at the boundary.
+    wandering = state[_MODE] == 0.0
+    if panic < panic_min or (wandering and panic < panic_min + PANIC_HYSTERESIS):  # ---- wander
+        state[_SIDE] = 0.0
+        state[_WANDER_LEFT] -= dt
+        if state[_WANDER_LEFT] <= 0.0:
+            turn = -0.5 * math.pi + math.pi * rand[0]
+            c, s = math.cos(turn), math.sin(turn)
+            state[_WANDER], state[_WANDER + 1] = c * hx - s * hy, s * hx + c * hy
+            state[_WANDER_LEFT] = hold_lo + (hold_hi - hold_lo) * rand[1]
+        wx, wy = _unit(state[_WANDER], state[_WANDER + 1])
+        rx, ry = _unit(f_rep[0], f_rep[1])
+        if wx * rx + wy * ry < 0.0 and f_rep[0] ** 2 + f_rep[1] ** 2 > 0.09:
+            # Heading into a wall or obstacle that already pushes back: bounce off it like a
+            # billiard ball (mirror about the surface) instead of pressing against it.
+            dot = wx * rx + wy * ry
+            wx, wy = wx - 2.0 * dot * rx, wy - 2.0 * dot * ry
+            state[_WANDER], state[_WANDER + 1] = wx, wy
+        dx, dy, mode = wx + f_rep[0], wy + f_rep[1], 0
+    else:
+        dx, dy, mode = 0.0, 0.0, -1
+        # ---- slip between the two nearest pursuers within r_slip
+        c1, c2 = -1, -1
+        for j in range(n):
+            if dist[j] < r_slip:
+                if c1 < 0 or dist[j] < dist[c1]:
+                    c1, c2 = j, c1
+                elif c2 < 0 or dist[j] < dist[c2]:
+                    c2 = j
+        if c2 >= 0:
+            ex, ey = _unit(
+                pursuers[c1, 0] + pursuers[c2, 0] - 2 * x[0], pursuers[c1, 1] + pursuers[c2, 1] - 2 * x[1]
+            )
+            ok = ex != 0.0 or ey != 0.0
+            for c in (c1, c2):
+                tx, ty = pursuers[c, 0] - x[0], pursuers[c, 1] - x[1]
+                along = tx * ex + ty * ey
+                lateral = math.sqrt((tx - along * ex) ** 2 + (ty - along * ey) ** 2)
+                if max(along, 0.0) / max(speed, 1e-6) >= (lateral - r_cap) / v_p:
+                    ok = False
+            if ok:
+                dx, dy, mode = ex, ey, 1
+        if mode < 0:
+            # ---- flee, or slide when cornered
+            fx, fy = 0.0, 0.0
+            for j in range(n):
+                if dist[j] < r_s:
+                    d2 = max(dist[j], 1e-6) ** 2
+                    fx += (x[0] - pursuers[j, 0]) / d2
+                    fy += (x[1] - pursuers[j, 1]) / d2
+            fx, fy = _unit(fx, fy)
+            if fx * (fx + f_rep[0]) + fy * (fy + f_rep[1]) >= 0.0:
+                state[_SIDE] = 0.0
+                dx, dy, mode = fx + f_rep[0], fy + f_rep[1], 2
+            else:
+                bx, by = _unit(-f_rep[1], f_rep[0])  # counter-clockwise around what repels
+                if state[_SIDE] == 0.0:
+                    state[_SIDE] = 1.0 if bx * hx + by * hy >= 0.0 else -1.0
+                elif d_min < d_switch and -state[_SIDE] * (bx * fx + by * fy) > state[_SIDE] * (
+                    bx * fx + by * fy
+                ):
+                    state[_SIDE] = -state[_SIDE]
+                dx, dy, mode = state[_SIDE] * bx, state[_SIDE] * by, 3
+                if min_clear < guard:
+                    rx, ry = _unit(f_rep[0], f_rep[1])
+                    w = (guard - min_clear) / guard
+                    dx, dy = dx + w * rx, dy + w * ry
+    ux, uy = _unit(dx, dy)
+    if ux == 0.0 and uy == 0.0:
+        ux, uy = hx, hy
+    state[_MODE] = mode
+    return speed * ux, speed * uy, mode
 
 
 class APFEvader:
@@ -51,28 +173,43 @@ class APFEvader:
         pursuer_speed: float,
         dt: float,
     ) -> None:
-        self.cfg = config
-        self.speed = float(speed)
-        self.arena_radius = arena_radius
-        self.obstacle_half = obstacle_half
-        self.capture_radius = capture_radius
-        self.pursuer_speed = pursuer_speed
-        self.dt = dt
-        self.eta = eta_for_unit_force(config.rho_unit, config.rho0)
-        self.mode = "wander"
-        self._heading = np.array([1.0, 0.0])
-        self._wander_dir = np.array([1.0, 0.0])
-        self._wander_left = 0.0
-        self._side = 0.0  # +1 / -1 once a sliding side is chosen
+        self.cfg = c = config
+        self._prm = np.array(
+            [
+                speed,
+                arena_radius,
+                obstacle_half,
+                capture_radius,
+                pursuer_speed,
+                dt,
+                c.sense_radius,
+                c.slip_radius,
+                c.rho0,
+                eta_for_unit_force(c.rho_unit, c.rho0),
+                c.body_radius,
+                c.switch_distance,
+                c.panic_wander,
+                c.wall_guard,
+                c.wander_hold[0],
+                c.wander_hold[1],
+            ],
+            dtype=np.float64,
+        )
+        self._state = np.zeros(7)
         self._rng = np.random.default_rng(0)
+        self.mode = "wander"
+        self.reset(self._rng)
+
+    @property
+    def speed(self) -> float:
+        return float(self._prm[0])
 
     def reset(self, rng: np.random.Generator, heading: np.ndarray | None = None) -> None:
-        """Start a new episode with its own random stream."""
+        """Start a new episode with its own random stream and initial heading."""
         self._rng = rng
-        self._heading = unit(np.asarray(heading if heading is not None else (1.0, 0.0), dtype=np.float64))
-        self._wander_dir = self._heading.copy()
-        self._wander_left = 0.0
-        self._side = 0.0
+        h = np.asarray(heading if heading is not None else (1.0, 0.0), dtype=np.float64)
+        h = h / max(float(np.linalg.norm(h)), 1e-9)
+        self._state[:] = (h[0], h[1], h[0], h[1], 0.0, 0.0, 0.0)
         self.mode = "wander"
 
     def __call__(
@@ -80,84 +217,15 @@ class APFEvader:
     ) -> np.ndarray:
         """Velocity command (2,) for evader position ``x`` / velocity ``v`` (2,), pursuer positions
         (N, 2) and obstacle centres (K, 2)."""
-        cfg = self.cfg
-        x = np.asarray(x, dtype=np.float64)
-        if float(np.linalg.norm(v)) > 0.2 * max(self.speed, 1e-6):
-            self._heading = unit(np.asarray(v, dtype=np.float64))
-        rel = x[None, :] - np.asarray(pursuers, dtype=np.float64).reshape(-1, 2)
-        dist = np.linalg.norm(rel, axis=-1)
-        d_min = float(dist.min()) if len(dist) else np.inf
-
-        clear_w, away_w = wall_clearance(x, self.arena_radius, cfg.body_radius)
-        clear_o, away_o = box_clearance_dirs(x, obstacles, self.obstacle_half, cfg.body_radius)
-        clear = np.concatenate([[clear_w], clear_o])
-        away = np.vstack([away_w[None], away_o])
-        f_rep = repulsion(clear, away, self.eta, cfg.rho0)
-        min_clear = float(clear.min())
-
-        panic = (np.exp(1.0 - d_min / cfg.sense_radius) - 1.0) / (np.e - 1.0)
-        if panic < cfg.panic_wander:
-            direction = self._wander(f_rep)
-        else:
-            direction = self._slip(x, pursuers, dist)
-            if direction is None:
-                direction = self._flee_or_slide(rel, dist, d_min, f_rep, min_clear)
-        if not np.any(direction):
-            direction = self._heading
-        return self.speed * unit(direction)
-
-    def _wander(self, f_rep: np.ndarray) -> np.ndarray:
-        self.mode = "wander"
-        self._side = 0.0
-        self._wander_left -= self.dt
-        if self._wander_left <= 0.0:
-            turn = self._rng.uniform(-np.pi / 2, np.pi / 2)
-            c, s = np.cos(turn), np.sin(turn)
-            h = self._heading
-            self._wander_dir = np.array([c * h[0] - s * h[1], s * h[0] + c * h[1]])
-            self._wander_left = self._rng.uniform(*self.cfg.wander_hold)
-        return unit(self._wander_dir) + f_rep
-
-    def _slip(self, x: np.ndarray, pursuers: np.ndarray, dist: np.ndarray) -> np.ndarray | None:
-        near = np.flatnonzero(dist < self.cfg.slip_radius)
-        if len(near) < 2:
-            return None
-        c1, c2 = near[np.argsort(dist[near])[:2]]
-        to1, to2 = pursuers[c1] - x, pursuers[c2] - x
-        e = unit(to1 + to2)
-        if not np.any(e):
-            return None
-        for to in (to1, to2):
-            along = float(np.dot(to, e))
-            lateral = float(np.linalg.norm(to - along * e))
-            t_evader = max(along, 0.0) / max(self.speed, 1e-6)
-            t_pursuer = (lateral - self.capture_radius) / self.pursuer_speed
-            if t_evader >= t_pursuer:
-                return None
-        self.mode = "slip"
-        return e
-
-    def _flee_or_slide(
-        self, rel: np.ndarray, dist: np.ndarray, d_min: float, f_rep: np.ndarray, min_clear: float
-    ) -> np.ndarray:
-        cfg = self.cfg
-        close = dist < cfg.sense_radius
-        f_esc = unit((rel[close] / np.maximum(dist[close], 1e-6)[:, None] ** 2).mean(axis=0))
-        if float(np.dot(f_esc, f_esc + f_rep)) >= 0.0:
-            self.mode = "flee"
-            self._side = 0.0
-            return f_esc + f_rep
-        # Cornered: slide along the obstacle or wall.
-        self.mode = "slide"
-        base = rot90(unit(f_rep))  # counter-clockwise around what repels
-        if self._side == 0.0:
-            self._side = 1.0 if float(np.dot(base, self._heading)) >= 0 else -1.0
-        elif (
-            d_min < cfg.switch_distance
-            and float(np.dot(base, f_esc)) * -self._side > float(np.dot(base, f_esc)) * self._side
-        ):
-            self._side = -self._side
-        n = self._side * base
-        if min_clear < cfg.wall_guard:
-            return n + unit(f_rep) * (cfg.wall_guard - min_clear) / cfg.wall_guard
-        return n
+        rand = self._rng.random(2)
+        vx, vy, mode = _evader_kernel(
+            np.ascontiguousarray(x, dtype=np.float64),
+            np.ascontiguousarray(v, dtype=np.float64),
+            np.ascontiguousarray(pursuers, dtype=np.float64).reshape(-1, 2),
+            np.ascontiguousarray(obstacles, dtype=np.float64).reshape(-1, 2),
+            self._prm,
+            self._state,
+            rand,
+        )
+        self.mode = MODES[mode]
+        return np.array([vx, vy])

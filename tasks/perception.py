@@ -61,6 +61,8 @@ class Perception:
             raise ValueError(f"perception time must increase: {t} after {self._t}")
         self._t = t
         pos, quat, vel = state["pos"], state["quat"], state["vel"]
+        if not cfg.perception:
+            return self._ground_truth(pos, vel)
 
         if cfg.lidar.enabled:
             clouds, min_range = self.lidar.scan(model, data, rng)
@@ -91,6 +93,21 @@ class Perception:
             "evader_observed": observed,
             "clouds": clouds,
             "evader_prediction": evader_world,
+        }
+
+    def _ground_truth(self, pos: np.ndarray, vel: np.ndarray) -> dict[str, object]:
+        """Perception switched off: exact states, empty clouds, a zero PSTO."""
+        n, p = self.n, self.config.psto
+        own = np.hstack([pos[:n], vel[:n]]).astype(np.float32)
+        evader = np.hstack([pos[n], vel[n], [1.0]]).astype(np.float32)
+        return {
+            "psto": np.zeros((n, 2, p.rows, p.cols), np.float32),
+            "min_range": np.full(n, np.inf),
+            "teammate_est": np.repeat(own[None], n, axis=0),
+            "evader_est": np.repeat(evader[None], n, axis=0),
+            "evader_observed": np.ones(n, dtype=bool),
+            "clouds": [np.zeros((0, 3), np.float32) for _ in range(n)],
+            "evader_prediction": np.full((n, p.horizon + 1, 3), np.nan),
         }
 
     def _line_of_sight(self, model: mujoco.MjModel, data: mujoco.MjData, pos: np.ndarray) -> np.ndarray:

@@ -1,12 +1,12 @@
 """The composer pursuit task: N pursuer quadrotors against one faster APF evader.
 
 Timing. The policy acts every ``control_dt`` (10 Hz); the cascaded flight controllers and
-the physics run every ``physics_dt`` (200 Hz). Composer's own substep loop costs about 5 us
-of Python hooks per physics step, nearly half an ``mj_step`` of this world, so the task tells
-composer that a control step is one "substep" and runs the flight-controller loop itself
-(numba controller + ``mujoco.mj_step``) inside it; composer still performs the last
-physics step (``mj_step2`` + ``mj_step1`` in its legacy stepping, so the state it observes is
-fully forwarded). ``env.physics.timestep()`` is the true physics step.
+the physics run every ``physics_dt`` (200 Hz). Composer's own substep loop costs several
+microseconds of Python per physics step, half an ``mj_step`` of this world, so the task
+tells composer that a control step is one "substep" and runs the flight-controller loop
+(:mod:`psto_mj.tasks.flight_loop`, compiled) inside it; composer performs the last physics
+step (plain ``mj_step``: the environment is built with ``legacy_step=False``).
+``env.physics.timestep()`` is the true physics step.
 
 Per control step: the action (N, 2) body-frame velocities is clipped to the speed limit;
 the evader's APF runs on the true state; the flight loop runs; then outcome, perception
@@ -15,7 +15,10 @@ the evader's APF runs on the true state; the flight loop runs; then outcome, per
 
 from __future__ import annotations
 
+import math
+
 import mujoco
+import numba
 import numpy as np
 from dm_control import composer
 from dm_control.composer.observation import observable
@@ -25,18 +28,60 @@ from psto_mj.geometry import quat_to_mat
 from psto_mj.tasks.arena import CircularArena, sample_layout
 from psto_mj.tasks.config import MAX_OBSTACLES, MAX_PURSUERS, TaskConfig
 from psto_mj.tasks.evader import APFEvader
+from psto_mj.tasks.flight_loop import FlightLoop
 from psto_mj.tasks.lidar import Lidar
 from psto_mj.tasks.perception import Perception
 from psto_mj.tasks.quadrotor import ANGULAR_DRAG, LINEAR_DRAG, Quadrotor, layout_indices
 from psto_mj.tasks.randomization import AirframeState
 from psto_mj.tasks.rewards import dense_terms, total_reward
 
+DIVERGENCE_WARNINGS = (
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+)
 PURSUER_COLORS = ((0.15, 0.45, 0.95, 1), (0.1, 0.75, 0.85, 1), (0.45, 0.35, 0.95, 1), (0.2, 0.6, 0.4, 1))
 EVADER_COLOR = (0.98, 0.55, 0.1, 1)
 GLOBAL_STATE_DIM = 4 + 4 + 4 + 5 * (MAX_PURSUERS - 1) + 3 * MAX_OBSTACLES + 5
 """Per-agent privileged state: index one-hot, own pos/vel, evader rel pos/vel, teammates
 (rel pos/vel + mask), obstacles (rel pos + mask), and scalars (wall distance, team size,
 time, capture radius, evader speed). Lengths in arena radii, speeds in m/s."""
+
+
+@numba.njit(cache=True)
+def _global_state_kernel(pos, vel, obstacles, scale, scalars, out) -> None:
+    """Row i: one-hot i, own pos / vel, evader rel pos / vel, teammates (rel pos, vel, mask) in
+    index order, obstacles (rel pos, mask), wall distance, team size, time, capture radius,
+    evader speed. Positions in arena radii."""
+    n = out.shape[0]
+    for i in range(n):
+        row = out[i]
+        row[i] = 1.0
+        px, py = pos[i, 0], pos[i, 1]
+        row[4], row[5], row[6], row[7] = px / scale, py / scale, vel[i, 0], vel[i, 1]
+        row[8], row[9] = (pos[n, 0] - px) / scale, (pos[n, 1] - py) / scale
+        row[10], row[11] = vel[n, 0], vel[n, 1]
+        k = 12
+        for j in range(n):
+            if j != i:
+                row[k : k + 5] = (
+                    (pos[j, 0] - px) / scale,
+                    (pos[j, 1] - py) / scale,
+                    vel[j, 0],
+                    vel[j, 1],
+                    1.0,
+                )
+                k += 5
+        k = 12 + 5 * (MAX_PURSUERS - 1)
+        for o in range(obstacles.shape[0]):
+            row[k : k + 3] = ((obstacles[o, 0] - px) / scale, (obstacles[o, 1] - py) / scale, 1.0)
+            k += 3
+        k = 12 + 5 * (MAX_PURSUERS - 1) + 3 * MAX_OBSTACLES
+        row[k] = (scale - math.sqrt(px * px + py * py)) / scale
+        row[k + 1] = n / MAX_PURSUERS
+        row[k + 2] = scalars[0]
+        row[k + 3] = scalars[1] / scale
+        row[k + 4] = scalars[2]
 
 
 class PursuitTask(composer.Task):
@@ -130,6 +175,8 @@ class PursuitTask(composer.Task):
         for i, geoms in enumerate(self._layout["geoms"]):
             owner[geoms] = i
         self._geom_owner = owner
+        sensors = [physics.bind(d.mjcf_model.find("sensor", "touch")).element_id for d in self._drones]
+        self._touch_adr = model.sensor_adr[sensors].astype(np.int64)
         self._obstacle_geoms = np.array([physics.bind(g).element_id for g in self._arena.obstacles])
         cfg = self.config
         lidar = Lidar(
@@ -146,7 +193,8 @@ class PursuitTask(composer.Task):
         self._rng = rng = np.random.default_rng(random_state.randint(0, 2**31 - 1, size=4))
         model, data = physics.model.ptr, physics.data.ptr
         self._model, self._data = model, data
-        self._qpos_view, self._qvel_view, self._ctrl_view = data.qpos, data.qvel, data.ctrl
+        self._qpos_view, self._qvel_view = data.qpos, data.qvel
+        self._flight = FlightLoop(model, data, self._controller, self._touch_adr, cfg.substeps)
 
         self._airframe = self._nominal.randomized(cfg.randomization, rng)
         self._airframe.write(model, data, self._layout)
@@ -199,29 +247,18 @@ class PursuitTask(composer.Task):
         self._controller.set_velocity(evader_cmd[None], frame="world", drones=slice(n, n + 1))
 
     def before_substep(self, physics, action, random_state) -> None:
-        model, data = self._model, self._data
-        qpos, qvel, ctrl, step = (
-            self._qpos_view,
-            self._qvel_view,
-            self._ctrl_view,
-            self._controller.step_mujoco_arrays,
-        )
-        for _ in range(self.config.substeps - 1):
-            step(qpos, qvel, ctrl)
-            mujoco.mj_step(model, data)
-            if data.ncon:
-                self._record_contacts(data)
-        # Forward the current state, so that composer's legacy step (mj_step2, mj_step1)
-        # integrates consistent forces.
-        mujoco.mj_step1(model, data)
-        if data.ncon:
-            self._record_contacts(data)
-        step(qpos, qvel, ctrl)
+        touched = self._flight.run()
+        if touched[: self.num_pursuers].any():
+            self._record_touch(touched)
 
     def after_step(self, physics, random_state) -> None:
-        data = self._data
-        if data.ncon:
-            self._record_contacts(data)
+        # mj_step leaves poses of the state before its integration; sensors, LiDAR and renderers
+        # want the current ones. Kinematics alone is enough (1.7 us; the touch sensors of this
+        # state are read after the next physics step).
+        mujoco.mj_kinematics(self._model, self._data)
+        touched = self._data.sensordata[self._touch_adr] > 0
+        if touched[: self.num_pursuers].any():
+            self._record_touch(touched)
         self.step_count += 1
         self._update_snapshot()
         self.outcome = self._judge_outcome()
@@ -240,33 +277,33 @@ class PursuitTask(composer.Task):
     # ------------------------------------------------------------------ internals
     @staticmethod
     def _warning_count(data: mujoco.MjData) -> int:
-        return int(
-            sum(
-                data.warning[w].number
-                for w in (
-                    mujoco.mjtWarning.mjWARN_BADQACC,
-                    mujoco.mjtWarning.mjWARN_BADQVEL,
-                    mujoco.mjtWarning.mjWARN_BADQPOS,
-                )
-            )
-        )
+        """Divergence warnings so far (bad qacc / qvel / qpos); MuJoCo resets a diverged state itself."""
+        return int(data.warning.number[list(DIVERGENCE_WARNINGS)].sum())
 
     def _read_state(self) -> dict[str, np.ndarray]:
         qpos = self._qpos_view[self._qpos_idx]
         qvel = self._qvel_view[self._qvel_idx]
         return {"pos": qpos[:, :3], "quat": qpos[:, 3:7], "vel": qvel[:, :3], "omega": qvel[:, 3:6]}
 
-    def _record_contacts(self, data: mujoco.MjData) -> None:
-        owner = self._geom_owner
-        n = self.num_pursuers
+    def _record_touch(self, touched: np.ndarray) -> None:
+        """Pursuers whose touch sensor fired have collided; name what they hit when a contact is
+        still there to look at (it may already have separated within the control step)."""
+        owner, n, data = self._geom_owner, self.num_pursuers, self._data
+        hits: dict[int, str] = {}
         for c in data.contact[: data.ncon]:
             a, b = owner[c.geom1], owner[c.geom2]
             for me, other, other_geom in ((a, b, c.geom2), (b, a, c.geom1)):
-                # A pursuer touching the evader has caught it, not hit something.
-                if 0 <= me < n and other != n and other != me and not self._collided[me]:
-                    self._collided[me] = True
-                    name = mujoco.mj_id2name(self._model, mujoco.mjtObj.mjOBJ_GEOM, other_geom) or "geom"
-                    self.collided_with.append(f"pursuer_{me}: {name}")
+                if 0 <= me < n and other != me:
+                    hits[me] = (
+                        "evader"
+                        if other == n
+                        else (mujoco.mj_id2name(self._model, mujoco.mjtObj.mjOBJ_GEOM, other_geom) or "geom")
+                    )
+        for me in np.flatnonzero(touched[:n]):
+            # A pursuer touching the evader has caught it, not hit something.
+            if not self._collided[me] and hits.get(me) != "evader":
+                self._collided[me] = True
+                self.collided_with.append(f"pursuer_{me}: {hits.get(me, 'contact')}")
 
     def _judge_outcome(self) -> str:
         cfg = self.config
@@ -359,33 +396,12 @@ class PursuitTask(composer.Task):
 
     def global_state(self) -> np.ndarray:
         """Privileged, agent-relative state (N, GLOBAL_STATE_DIM) for the centralised critic."""
-        cfg, s, n = self.config, self._state, self.num_pursuers
-        scale = cfg.arena.radius
-        pos, vel = s["pos"][:, :2], s["vel"][:, :2]
-        out = np.zeros((n, GLOBAL_STATE_DIM), dtype=np.float32)
-        for i in range(n):
-            row = [np.eye(MAX_PURSUERS)[i], pos[i] / scale, vel[i], (pos[n] - pos[i]) / scale, vel[n]]
-            mates = np.zeros((MAX_PURSUERS - 1, 5))
-            others = [j for j in range(n) if j != i]
-            for k, j in enumerate(others):
-                mates[k] = (*((pos[j] - pos[i]) / scale), *vel[j], 1.0)
-            row.append(mates.ravel())
-            obs = np.zeros((MAX_OBSTACLES, 3))
-            if len(self.obstacles):
-                obs[: len(self.obstacles), :2] = (self.obstacles - pos[i]) / scale
-                obs[: len(self.obstacles), 2] = 1.0
-            row.append(obs.ravel())
-            wall = (cfg.arena.radius - np.linalg.norm(pos[i])) / scale
-            row.append(
-                [
-                    wall,
-                    n / MAX_PURSUERS,
-                    self.step_count / cfg.episode_steps,
-                    cfg.capture_radius / scale,
-                    cfg.evader_speed,
-                ]
-            )
-            out[i] = np.concatenate([np.ravel(r) for r in row])
+        cfg, s = self.config, self._state
+        out = np.zeros((self.num_pursuers, GLOBAL_STATE_DIM), dtype=np.float32)
+        scalars = np.array([self.step_count / cfg.episode_steps, cfg.capture_radius, cfg.evader_speed])
+        _global_state_kernel(
+            s["pos"], s["vel"], self.obstacles.reshape(-1, 2), cfg.arena.radius, scalars, out
+        )
         return out
 
     def _build_observables(self) -> None:

@@ -420,6 +420,19 @@ def test_observer_ignores_relays_and_non_observers_fuse_them():
     assert est.bank.out_of_sequence.sum() == 0
 
 
+def test_link_noise_hits_transmitted_states_only():
+    link = LinkConfig(loss=0.0, position_noise=0.5, velocity_noise=0.5)
+    est = SharedStateEstimator(3, link, TrackerConfig(), np.random.default_rng(0))
+    own = np.arange(18.0).reshape(3, 6)
+    evader = np.array([1.0, 2.0, 3.0, 0.0, 0.0, 0.0])
+    for i in range(1, 4):
+        out = est.step(i * DT, own, evader, np.array([True, False, False]))
+    np.testing.assert_array_equal(out.teammates[np.arange(3), np.arange(3)], own)
+    np.testing.assert_allclose(out.evader[0], evader, atol=1e-12)  # the observer's own copy is clean
+    assert np.abs(out.evader[1:] - evader).max() > 0.05  # relays carry the sender's noise
+    assert np.abs(out.teammates[0, 1] - own[1]).max() > 0.05
+
+
 # --------------------------------------------------------------------------------------------
 # Input errors
 # --------------------------------------------------------------------------------------------

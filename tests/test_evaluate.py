@@ -1,0 +1,197 @@
+"""``python -m psto_mj.evaluate``: determinism, learned policies, outputs and input errors.
+
+Episodes are cut to a few seconds (``--episode-steps``) with a large capture radius, so that
+some end in capture and the tiny grids still tell runs apart.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import pytest
+
+from psto_mj import evaluate
+from psto_mj.evaluate import CSV_COLUMNS, Condition, episode_seed, main
+
+SHORT = ["--episode-steps", "40", "--override", "capture_radius=2.5", "--quiet"]
+TINY = ["--speeds", "0.3", "--obstacles", "3", "--episodes", "3", *SHORT]
+
+
+def _run(tmp_path: Path, name: str, *args: str) -> Path:
+    out = tmp_path / name
+    main([*args, "--out", str(out)])
+    return out
+
+
+def test_seed_depends_on_condition_and_episode_only() -> None:
+    c = Condition(1.2, 3, 2)
+    assert episode_seed(c, 4) == episode_seed(Condition(1.2, 3, 2), 4)
+    assert len({episode_seed(c, i) for i in range(100)}) == 100
+    assert episode_seed(c, 0) != episode_seed(Condition(1.0, 3, 2), 0) != episode_seed(c, 0, base_seed=1)
+
+
+def test_csv_leaves_capture_time_blank_without_captures(tmp_path: Path) -> None:
+    spec = evaluate.ControllerSpec("apf", "apf", "APF")
+    cond = Condition(0.8, 3, 2)
+    rec = [evaluate.EpisodeRecord("apf", 0.8, 3, 2, i, 0, "timeout", 300, 0.0) for i in range(2)]
+    evaluate.write_csv(tmp_path / "r.csv", evaluate.summarize([spec], [cond], rec))
+    row = (tmp_path / "r.csv").read_text().splitlines()[1]
+    assert row == "apf,0.8,3,2,2,0.000000,0.000000,0.657620,,,0,0,2,0"
+
+
+def test_two_runs_and_worker_counts_give_identical_outputs(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setattr(evaluate, "CHUNK", 1)  # workers then interleave episodes of one environment
+    args = ["--controller", "apf,janosov", "--compare", *TINY]
+    # Two runs, in this process and on two spawned workers (which share the episodes of each env).
+    a = _run(tmp_path, "a", *args, "--workers", "1")
+    b = _run(tmp_path, "b", *args, "--workers", "2")
+    csv = (a / "results.csv").read_text()
+    assert csv == (b / "results.csv").read_text()
+    # Per-episode returns depend on every step, so equal files mean equal trajectories.
+    eps = (a / "episodes.jsonl").read_text()
+    assert eps == (b / "episodes.jsonl").read_text()
+
+    lines = csv.splitlines()
+    assert lines[0].split(",") == CSV_COLUMNS and len(lines) == 3
+    records = [json.loads(line) for line in eps.splitlines()]
+    outcomes = {r["outcome"] for r in records}
+    assert "capture" in outcomes and outcomes <= {"capture", "timeout", "collision", "escape"}
+    # Paired comparison: both controllers met the same three seeds.
+    seeds = {ctrl: [r["seed"] for r in records if r["controller"] == ctrl] for ctrl in ("apf", "janosov")}
+    assert seeds["apf"] == seeds["janosov"] == [episode_seed(Condition(0.3, 3, 2), i) for i in range(3)]
+
+    report = (a / "report.md").read_text()
+    assert "python -m psto_mj.evaluate --controller apf,janosov" in report
+    assert "| 0.3 | 3 |" in report and "paper: APF" not in report  # the paper has no 0.3 m/s cell
+    assert (a / "success_rate.png").stat().st_size > 0 and (a / "capture_time.png").stat().st_size > 0
+
+    # The report and CSV can be rebuilt from the episode lines alone.
+    rebuilt = tmp_path / "rebuilt"
+    main(["--rebuild", str(a), "--out", str(rebuilt), "--quiet"])
+    assert (rebuilt / "results.csv").read_text() == csv
+
+
+def test_team_sizes_give_a_table_ii_layout(tmp_path: Path) -> None:
+    grid = ["--speeds", "1.0", "--obstacles", "0", "--team-sizes", "2,3", "--episodes", "1"]
+    out = _run(tmp_path, "t", "--controller", "hover", *grid, *SHORT, "--workers", "1")
+    rows = (out / "results.csv").read_text().splitlines()[1:]
+    assert [r.split(",")[3] for r in rows] == ["2", "3"]
+    report = (out / "report.md").read_text()
+    assert "## Table II layout, evader at 1.0 m/s" in report and "| 0 | 3-vs-1 |" in report
+
+
+@pytest.fixture(scope="module")
+def tiny_policies(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """An untrained actor as ONNX and as a minimal checkpoint (the keys LearnedPolicy requires)."""
+    import torch
+
+    from psto_mj.policies.learned import CHECKPOINT_FORMAT, LearnedPolicy
+
+    d = tmp_path_factory.mktemp("policies")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        policy = LearnedPolicy.untrained(0)
+    onnx = policy.export_onnx(d / "tiny.onnx")
+    ckpt = {
+        "format": CHECKPOINT_FORMAT,
+        "actor_cfg": policy.actor_cfg,
+        "actor_state_dict": policy.actor.state_dict(),
+        "psto": dataclasses.asdict(policy.psto),
+        "max_speed": policy.max_speed,
+    }
+    torch.save(ckpt, d / "tiny.pt")
+    return onnx, d / "tiny.pt"
+
+
+def test_trained_policy_paths_load_and_run(tmp_path: Path, tiny_policies: tuple[Path, Path]) -> None:
+    onnx, pt = tiny_policies
+    args = ["--controller", str(onnx), "--controller", str(pt), "--speeds", "1.0", "--obstacles", "0"]
+    out = _run(tmp_path, "learned", *args, "--episodes", "2", *SHORT, "--workers", "1")
+    rows = [r.split(",") for r in (out / "results.csv").read_text().splitlines()[1:]]
+    assert [r[0] for r in rows] == ["tiny", "tiny'"]  # labels from the file names, kept distinct
+    assert all(r[4] == "2" for r in rows)
+    report = (out / "report.md").read_text()
+    assert "## Table I layout, 2-vs-1 — tiny'" in report
+    assert "paper: PSTO SR" in report  # trained policies are compared with the paper's PSTO column
+
+
+def _usage_error(capsys: pytest.CaptureFixture, argv: list[str]) -> str:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return err.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--controller", "nosuch"], "--controller nosuch: unknown controller 'nosuch'"),
+        (["--controller", "apf", "--speeds", ""], "--speeds: empty list"),
+        (["--controller", "apf", "--speeds", "0.8,,1.0"], "--speeds: empty list or empty item"),
+        (["--controller", "apf", "--speeds", "fast"], "--speeds: 'fast' is not a number"),
+        (["--controller", "apf", "--speeds", "3.0"], "--speeds: TaskConfig.evader_speed must be a number in"),
+        (["--controller", "apf", "--obstacles", "1.5"], "--obstacles: '1.5' is not an integer"),
+        (["--controller", "apf", "--obstacles", "12"], "--obstacles: TaskConfig.num_obstacles must be"),
+        (["--controller", "apf", "--team-sizes", "5"], "--team-sizes: TaskConfig.num_pursuers must be"),
+        (["--controller", "apf", "--episodes", "0"], "--episodes: must be an integer >= 1, got 0"),
+        (["--controller", "apf", "--workers", "0"], "--workers: must be an integer >= 1, got 0"),
+        (["--controller", "apf", "--override", "nosuch=1"], "--override: unknown TaskConfig option 'nosuch'"),
+        (
+            ["--controller", "apf", "--episode-steps", "0"],
+            "--episode-steps: TaskConfig.episode_steps must be",
+        ),
+        (
+            ["--controller", "missing.onnx"],
+            "--controller missing.onnx: policy file missing.onnx does not exist",
+        ),
+        ([], "--controller: give one or more of angelani, apf"),
+    ],
+)
+def test_bad_input_fails_before_any_episode(
+    args: list[str],
+    message: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(evaluate, "run_grid", lambda *a, **k: pytest.fail("an episode ran"))
+    line = _usage_error(capsys, [*args, "--out", str(tmp_path / "o")])
+    assert message in line
+    assert not (tmp_path / "o").exists()
+
+
+def test_text_file_as_policy(tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch) -> None:
+    monkeypatch.setattr(evaluate, "run_grid", lambda *a, **k: pytest.fail("an episode ran"))
+    for name in ("notes.txt", "fake.pt", "fake.onnx"):
+        path = tmp_path / name
+        path.write_text("not a policy\n")
+        line = _usage_error(capsys, ["--controller", f"apf,{path}", "--out", str(tmp_path / "o")])
+        assert f"--controller {path}: " in line and "not a" in line
+
+
+def test_module_entry_point_exits_2_without_traceback(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "psto_mj.evaluate",
+            "--controller",
+            "apf",
+            "--speeds",
+            "",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "error: --speeds: empty list" in proc.stderr
