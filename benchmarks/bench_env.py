@@ -75,12 +75,15 @@ def _ray_floor(env, steps: int) -> float:
             rot = data.xmat[body].reshape(3, 3)
             origin = data.xpos[body] + rot @ LIDAR_OFFSET
             vec = (dirs @ rot.T).ravel()
-            mujoco.mj_multiRay(model, data, origin, vec, None, 1, int(body), geomid, dist, None, len(dirs), 10.0)
+            mujoco.mj_multiRay(
+                model, data, origin, vec, None, 1, int(body), geomid, dist, None, len(dirs), 10.0
+            )
     return (time.perf_counter() - t0) / steps
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    fmt = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=fmt)
     parser.add_argument("--pursuers", type=int, default=4)
     parser.add_argument("--obstacles", type=int, default=9)
     parser.add_argument("--steps", type=int, default=600, help="timed control steps per configuration")

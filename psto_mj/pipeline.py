@@ -42,8 +42,9 @@ class IntentEncoder:
     ) -> tuple[np.ndarray, np.ndarray]:
         """PSTO (N, 2, rows, cols) float32 and the evader trajectory (N, K+1, 3) used, world frame.
 
-        ``clouds``: each pursuer's body-frame cloud; ``pos`` / ``quat``: each pursuer's own pose
-        (N, 3) / (N, 4); ``est``: what each pursuer knows of teammates and evader.
+        ``clouds``: each pursuer's cloud in its PSTO frame (body axes, origin at the LiDAR);
+        ``pos`` / ``quat``: each pursuer's PSTO-frame origin and attitude (N, 3) / (N, 4);
+        ``est``: what each pursuer knows of teammates and evader.
         """
         n, cfg = self.n, self.cfg
         # Effective evader position (eq. 4): the live estimate, else the previous prediction.

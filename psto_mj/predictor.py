@@ -86,6 +86,7 @@ class ConstantVelocityPredictor:
     def step(self, p_eff: np.ndarray, vel: np.ndarray, vel_valid: np.ndarray) -> np.ndarray:
         """Waypoints (N, horizon, 3); NaN rows for agents without an effective position."""
         self._vel[vel_valid] = vel[vel_valid]
+        self._vel[:, 2] = 0.0  # planar pursuit: the evader holds its altitude
         k = np.arange(1, self.horizon + 1) * self.dt
         return p_eff[:, None, :] + self._vel[:, None, :] * k[None, :, None]
 

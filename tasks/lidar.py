@@ -4,8 +4,14 @@ Each pursuer casts a pattern of rays from its ``lidar`` site once per LiDAR fram
 rate, not every physics substep) with ``mujoco.mj_multiRay`` against obstacles and drones (its
 own body excluded), while the boundary wall and the floor are intersected analytically
 (:mod:`psto_mj.boundary`, identical geometry, a fraction of the cost). The output is what a
-driver publishes: an (N, 3) float32 point cloud in the body frame, without the rays that
-returned nothing.
+driver publishes: an (N, 3) float32 point cloud in the sensor frame (the body axes, origin at
+the LiDAR), without the rays that returned nothing.
+
+The PSTO is egocentric from the sensor, so the encoder's "body frame" is this frame: body
+axes, origin at the ``lidar`` site 9 cm above the centre of mass. That also keeps teammates
+and the evader, which fly at the same altitude as the pursuer's centre of mass, at -1 to -5
+degrees of elevation (PSTO row 1) instead of exactly on the 0-degree edge between rows 1 and 2,
+where millimetres of altitude jitter would flip them from row to row.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ PATTERNS = ("grid", "livox")
 # and the wall (4) are cast analytically; visual geoms (2) would double the drones.
 RAY_GEOMGROUP = np.array([1, 0, 0, 1, 0, 0], dtype=np.uint8)
 LIDAR_OFFSET = np.array([0.0, 0.0, 0.09])
-"""The ``lidar`` site in the body frame (quadrotor.xml), m."""
+"""The ``lidar`` site in the body frame (quadrotor.xml), m: the origin of the PSTO frame."""
 
 
 @dataclass(frozen=True)
@@ -87,6 +93,11 @@ class LidarConfig:
     @property
     def num_rays(self) -> int:
         return self.azimuth_rays * self.elevation_rays if self.pattern == "grid" else self.livox_rays
+
+
+def sensor_origin(data: mujoco.MjData, body: int) -> np.ndarray:
+    """World position of the LiDAR of the drone whose body id is ``body`` (needs kinematics)."""
+    return data.xpos[body] + data.xmat[body].reshape(3, 3) @ LIDAR_OFFSET
 
 
 def grid_pattern(cfg: LidarConfig) -> np.ndarray:
@@ -198,14 +209,14 @@ class Lidar:
     def scan(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
     ) -> tuple[list[np.ndarray], np.ndarray]:
-        """One frame for every drone: body-frame clouds (list of (Ni, 3) float32) and each
+        """One frame for every drone: sensor-frame clouds (list of (Ni, 3) float32) and each
         drone's minimum measured range (inf when it saw nothing)."""
         dirs = self.directions()
         r_max = self.cfg.r_max
         clouds, min_range = [], np.full(len(self.body_ids), np.inf)
         for i, body in enumerate(self.body_ids):
             rot = data.xmat[body].reshape(3, 3)
-            origin = data.xpos[body] + rot @ LIDAR_OFFSET
+            origin = sensor_origin(data, body)
             world_dirs = dirs @ rot.T
             mujoco.mj_multiRay(
                 model,
@@ -227,6 +238,6 @@ class Lidar:
             hit = ranges < r_max
             if hit.any():
                 min_range[i] = ranges[hit].min()
-            clouds.append((LIDAR_OFFSET + dirs[hit] * ranges[hit, None]).astype(np.float32))
+            clouds.append((dirs[hit] * ranges[hit, None]).astype(np.float32))
         self.frame += 1
         return clouds, min_range

@@ -14,9 +14,10 @@ import mujoco
 import numpy as np
 
 from psto_mj.comms import SharedStateEstimator
+from psto_mj.geometry import quat_to_mat
 from psto_mj.pipeline import IntentEncoder, proprio_vector
 from psto_mj.tasks.config import TaskConfig
-from psto_mj.tasks.lidar import LIDAR_OFFSET, Lidar
+from psto_mj.tasks.lidar import LIDAR_OFFSET, Lidar, sensor_origin
 
 LOS_GEOMGROUP = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
 """Line of sight is blocked by obstacles (group 0); drones are too small to hide the evader."""
@@ -79,7 +80,9 @@ class Perception:
             own = own + rng.normal(0.0, std, own.shape)
             ev_obs = ev_obs + rng.normal(0.0, std, ev_obs.shape)
         est = self.estimator.step(t, own, ev_obs, observed)
-        psto, evader_world = self.intent.step(clouds, pos[:n], quat[:n], est)
+        # The PSTO frame: body axes, origin at the LiDAR (see psto_mj.tasks.lidar).
+        origin = pos[:n] + quat_to_mat(quat[:n]) @ LIDAR_OFFSET
+        psto, evader_world = self.intent.step(clouds, origin, quat[:n], est)
 
         team = est.teammates.astype(np.float32)
         team[~est.teammates_valid] = np.nan
@@ -116,7 +119,7 @@ class Perception:
         out = np.zeros(n, dtype=bool)
         target = pos[n]
         for i, body in enumerate(self.lidar.body_ids):
-            origin = data.xpos[body] + data.xmat[body].reshape(3, 3) @ LIDAR_OFFSET
+            origin = sensor_origin(data, body)
             delta = target - origin
             dist = float(np.linalg.norm(delta))
             if dist > self.config.lidar.r_max:

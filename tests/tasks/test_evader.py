@@ -83,9 +83,12 @@ def test_evader_keeps_moving_and_does_not_get_stuck_in_corners():
     window = 30  # 3 s
     checked = 0
     for seed in range(6):
-        rows = []
+        rows: list[np.ndarray] = []
         run_episode(
-            env, ctl, seed=seed, callback=lambda e, ts, a: rows.append(e.task.state["pos"][:, :2].copy())
+            env,
+            ctl,
+            seed=seed,
+            callback=lambda e, ts, a, rows=rows: rows.append(e.task.state["pos"][:, :2].copy()),
         )
         pos = np.array(rows)
         track = pos[:, -1]
@@ -97,8 +100,10 @@ def test_evader_keeps_moving_and_does_not_get_stuck_in_corners():
         for k in range(len(track) - window):
             if d_min[k : k + window].min() > 4.5:
                 checked += 1
-                moved = np.linalg.norm(track[k + window] - track[k])
-                assert moved > 0.5, f"seed {seed}, step {k}: stuck within {moved:.2f} m for 3 s, unpressed"
+                # How far the path spreads (a U-turn returns to its start but spreads widely).
+                seg = track[k : k + window + 1]
+                spread = np.linalg.norm(seg - seg.mean(axis=0), axis=1).max()
+                assert spread > 0.5, f"seed {seed}, step {k}: stuck within {spread:.2f} m for 3 s, unpressed"
     assert checked > 50  # the check did look at a good part of the episodes
 
 

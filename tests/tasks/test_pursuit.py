@@ -46,7 +46,7 @@ def test_same_seed_same_episode():
         result = run_episode(env, ctl, callback=lambda e, ts, a: rows.append(e.task.state["pos"].copy()))
         return result, np.array(rows)
 
-    (r1, t1), (r2, t2), (r3, t3) = trajectory(7), trajectory(7), trajectory(8)
+    (r1, t1), (r2, t2), (_, t3) = trajectory(7), trajectory(7), trajectory(8)
     assert (r1.outcome, r1.steps) == (r2.outcome, r2.steps)
     np.testing.assert_array_equal(t1, t2)
     assert t1.shape != t3.shape or not np.array_equal(t1, t3)
@@ -145,7 +145,7 @@ def test_saturated_and_invalid_commands_do_not_produce_nan():
     env = make_env(3, 9, 2.0, seed=2)
     env.reset()
     rng = np.random.default_rng(0)
-    for k in range(60):
+    for _ in range(60):
         action = rng.choice([1e9, -1e9, np.nan, np.inf, -np.inf, 0.3], size=(3, 2))
         ts = env.step(action)
         assert all(
