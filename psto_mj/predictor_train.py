@@ -1,6 +1,7 @@
 """Train the LSTM evader predictor on simulated evader trajectories and report its accuracy.
 
-    python -m psto_mj.predictor_train --out psto_mj/data/evader_lstm.npz [--episodes N] [--seed S] [--epochs E]
+    python -m psto_mj.predictor_train --out psto_mj/data/evader_lstm.npz
+        [--episodes N] [--seed S] [--epochs E]   (defaults: 400 episodes, seed 0, 300 epochs)
 
 Steps (deterministic for a given ``--seed``):
 
@@ -235,7 +236,7 @@ def simulate_tracks(
 class TrainConfig:
     """Training hyper-parameters (defaults fit the ~15 min budget on 1-2 CPU cores)."""
 
-    epochs: int = 60
+    epochs: int = 300
     batch: int = 128
     window: int = 64
     hidden: int = 64
@@ -248,9 +249,6 @@ class TrainConfig:
     max_coast: int = 10
     """Occlusion segments start with up to this many steps of constant-velocity coasting (the
     Kalman track stays valid for ``TrackerConfig.max_age`` = 1 s)."""
-    speed_weighted: bool = True
-    """Weigh each window's error by 1 / evader speed, so slow evaders (small errors in metres)
-    count as much as fast ones."""
 
 
 class WindowSampler:
@@ -261,15 +259,13 @@ class WindowSampler:
         self.lengths = np.array([len(t.xy) for t in tracks])
         self.offsets = np.concatenate([[0], np.cumsum(self.lengths)[:-1]])
         self.xy = np.concatenate([t.xy for t in tracks])
-        self.speeds = np.array([t.speed for t in tracks])
         self.window, self.horizon, self.rng = window, horizon, rng
         self.steps = int(self.lengths.sum())
         # Every step is equally likely to start a window.
         self._p = (self.lengths - 1) / (self.lengths - 1).sum()
 
-    def sample(self, batch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Positions (B, W + H, 2), the last one repeated past the end, their validity, and the
-        evader speed (B,) of each window."""
+    def sample(self, batch: int) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (B, W + H, 2), the last one repeated past the end, and their validity."""
         rng = self.rng
         tr = rng.choice(len(self.lengths), size=batch, p=self._p)
         start = (rng.random(batch) * (self.lengths[tr] - 1)).astype(np.int64)
@@ -280,7 +276,7 @@ class WindowSampler:
         c, s = np.cos(ang), np.sin(ang)
         rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (B, 2, 2)
         rot[rng.random(batch) < 0.5, :, 1] *= -1  # mirror y before rotating
-        return np.einsum("bij,btj->bti", rot, xy), valid, self.speeds[tr]
+        return np.einsum("bij,btj->bti", rot, xy), valid
 
 
 def occlusion_masks(batch: int, window: int, cfg: TrainConfig, rng: np.random.Generator) -> np.ndarray:
@@ -293,11 +289,10 @@ def occlusion_masks(batch: int, window: int, cfg: TrainConfig, rng: np.random.Ge
     return occ
 
 
-def masked_distance(err: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """Weighted mean Euclidean error (m), zero weight for invalid entries: the ADE the report
-    measures."""
+def masked_distance(err: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean Euclidean error (m) over the valid entries: the ADE the report measures."""
     d = torch.sqrt((err**2).sum(-1) + 1e-6)
-    return (d * weight).sum() / weight.sum().clamp(min=1e-9)
+    return (d * mask).sum() / mask.sum().clamp(min=1.0)
 
 
 def future_targets(xy: torch.Tensor, valid: torch.Tensor, window: int, horizon: int) -> tuple:
@@ -364,13 +359,10 @@ def train(
     for _ in range(cfg.epochs):
         losses = []
         for _ in range(per_epoch):
-            xy_np, valid_np, speed = sampler.sample(cfg.batch)
+            xy_np, valid_np = sampler.sample(cfg.batch)
             xy = torch.from_numpy(xy_np).float()
             valid = torch.from_numpy(valid_np)
             fut, mask = future_targets(xy, valid, cfg.window, horizon)
-            weight = mask.float()
-            if cfg.speed_weighted:
-                weight = weight * torch.from_numpy(speed.mean() / speed).float()[:, None, None]
             if rng.random() < cfg.occluded_fraction:
                 occ = torch.from_numpy(occlusion_masks(cfg.batch, cfg.window, cfg, rng))
                 coast = torch.from_numpy(rng.integers(0, cfg.max_coast + 1, cfg.batch))
@@ -378,7 +370,7 @@ def train(
             else:
                 eff = xy[:, : cfg.window]
                 pred = model.predict(eff, DISP_SCALE, radius)
-            loss = masked_distance(eff[:, :, None] + pred - fut, weight)
+            loss = masked_distance(eff[:, :, None] + pred - fut, mask.float())
             opt.zero_grad()
             loss.backward()
             nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -408,9 +400,14 @@ def _errors(pred: np.ndarray, xy: np.ndarray, horizon: int) -> tuple[np.ndarray,
 def evaluate_track(
     track: Track, predictor: LSTMPredictor, occ: np.ndarray, dt: float
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """ADE/FDE per step of each method on one track; ``occ`` (T,) marks occluded steps."""
-    xy, hk = track.xy, predictor.horizon
-    pos3 = np.column_stack([xy, np.full(len(xy), track.z)])
+    """ADE/FDE per step of each method on one track.
+
+    Clean: every step observed. Occluded (``*_occ``): ``occ`` (P, T) gives P occlusion patterns,
+    run as P agents through eq. 4 exactly as the pipeline does (an occluded step's effective
+    position is the previous prediction's first waypoint); only occluded steps are scored.
+    """
+    xy, hk, n = track.xy, predictor.horizon, len(track.xy)
+    pos3 = np.column_stack([xy, np.full(n, track.z)])
     steps = np.arange(1, hk + 1)[None, :, None]
     last = np.vstack([np.zeros((1, 2)), np.diff(xy, axis=0)])
     out = {
@@ -418,48 +415,61 @@ def evaluate_track(
         "cv_last2": _errors(xy[:, None] + steps * last[:, None], xy, hk),
         "cv_vel": _errors(xy[:, None] + steps * dt * track.vel[:, None], xy, hk),
     }
-    # Eq. 4 under occlusion, as the pipeline runs it: the previous first waypoint stands in.
-    cv = ConstantVelocityPredictor(hk, dt)
-    preds = {"lstm_occ": np.zeros((len(xy), hk, 2)), "cv_occ": np.zeros((len(xy), hk, 2))}
-    predictor.reset(1)
-    cv.reset(1)
-    prev = {"lstm_occ": None, "cv_occ": None}
-    vel3 = np.column_stack([track.vel, np.zeros(len(xy))])
-    for t in range(len(xy)):
-        seen = not occ[t]
-        for key, model in (("lstm_occ", predictor), ("cv_occ", cv)):
-            p = pos3[t] if seen or prev[key] is None else prev[key]
-            w = model.step(p[None], vel3[t : t + 1], np.array([seen]))[0]
-            prev[key] = w[0]
-            preds[key][t] = w[:, :2]
-    keep = occ[1 : len(xy) - hk]
-    for key, pred in preds.items():
-        ade, fde = _errors(pred, xy, hk)
-        out[key] = (ade[keep], fde[keep])
+    m = occ.shape[0]
+    # CV's velocity, while observed: the true one, or the last two positions when both were seen.
+    vel_true = np.column_stack([track.vel, np.zeros(n)])
+    vel_last2 = np.column_stack([last / dt, np.zeros(n)])
+    runs = {
+        "lstm_occ": (predictor, None),
+        "cv_vel_occ": (ConstantVelocityPredictor(hk, dt), vel_true),
+        "cv_last2_occ": (ConstantVelocityPredictor(hk, dt), vel_last2),
+    }
+    for key, (model, vel) in runs.items():
+        model.reset(m)
+        pred = np.zeros((m, n, hk, 2))
+        prev = None
+        for t in range(n):
+            seen = ~occ[:, t]
+            p = np.repeat(pos3[t : t + 1], m, axis=0)
+            if prev is not None:
+                p[~seen] = prev[~seen, 0]
+            v_ok = seen & (~occ[:, t - 1] if t > 0 else False) if key == "cv_last2_occ" else seen
+            v = np.zeros((m, 3)) if vel is None else np.repeat(vel[t : t + 1], m, axis=0)
+            prev = model.step(p, v, v_ok)
+            pred[:, t] = prev[:, :, :2]
+        scored = [_errors(pred[j], xy, hk) for j in range(m)]
+        keep = [occ[j, 1 : n - hk] for j in range(m)]
+        out[key] = (
+            np.concatenate([a[k] for (a, _), k in zip(scored, keep)]),
+            np.concatenate([f[k] for (_, f), k in zip(scored, keep)]),
+        )
     return out
 
 
-def eval_occlusion(length: int, rng: np.random.Generator) -> np.ndarray:
-    """Occlusion pattern of an evaluation track: segments of 5-20 steps starting at 3 % per step."""
-    occ = np.zeros(length, dtype=bool)
-    for t in np.flatnonzero(rng.random(length) < 0.03):
+def eval_occlusion(patterns: int, length: int, rng: np.random.Generator) -> np.ndarray:
+    """(patterns, length) occlusion masks of an evaluation track: segments of 5-20 steps
+    (0.5-2 s) starting with probability 3 % per step; the first step is observed."""
+    occ = np.zeros((patterns, length), dtype=bool)
+    for j, t in zip(*np.nonzero(rng.random((patterns, length)) < 0.03)):
         if t > 0:
-            occ[t : t + rng.integers(5, 21)] = True
+            occ[j, t : t + rng.integers(5, 21)] = True
     return occ
 
 
-def evaluate(tracks: list[Track], predictor: LSTMPredictor, dt: float, seed: int) -> dict[float, dict]:
-    """Mean ADE/FDE per evader speed and method, and sample counts."""
+def evaluate(
+    tracks: list[Track], predictor: LSTMPredictor, dt: float, seed: int, patterns: int = 4
+) -> dict[float, dict[str, tuple[float, float, int]]]:
+    """Per evader speed and method: mean ADE, mean FDE and the number of scored steps."""
     rng = np.random.default_rng([seed, 13])
-    by_speed: dict[float, dict[str, list]] = {}
+    by_speed: dict[float, dict[str, tuple[list, list]]] = {}
     for tr in tracks:
-        res = evaluate_track(tr, predictor, eval_occlusion(len(tr.xy), rng), dt)
+        res = evaluate_track(tr, predictor, eval_occlusion(patterns, len(tr.xy), rng), dt)
         acc = by_speed.setdefault(round(tr.speed, 3), {})
         for key, (ade, fde) in res.items():
             acc.setdefault(key, ([], []))
             acc[key][0].append(ade)
             acc[key][1].append(fde)
-    table: dict[float, dict] = {}
+    table: dict[float, dict[str, tuple[float, float, int]]] = {}
     for speed in sorted(by_speed):
         row = {}
         for key, (ades, fdes) in by_speed[speed].items():
@@ -508,16 +518,21 @@ def report_markdown(table: dict[float, dict], header: list[str]) -> str:
         )
     lines += [
         "",
-        "Occluded steps under eq. 4 (the previous prediction's first waypoint stands in; CV holds the"
-        " last true velocity), segments of 0.5-2 s:",
+        "Occluded steps under eq. 4 (the previous prediction's first waypoint is the effective position;"
+        " CV holds its last velocity), occlusions of 0.5-2 s starting at 3 % per step, 4 patterns per"
+        " track:",
         "",
-        "| speed (m/s) | occluded samples | LSTM ADE | LSTM FDE | CV ADE | CV FDE |",
-        "|---:|---:|---:|---:|---:|---:|",
+        "| speed (m/s) | occluded samples | LSTM ADE | LSTM FDE | CV last-2 ADE | CV last-2 FDE "
+        "| CV true-vel ADE | CV true-vel FDE |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for speed, row in table.items():
         la, lf, n = row["lstm_occ"]
-        ca, cf, _ = row["cv_occ"]
-        lines.append(f"| {speed:.1f} | {n} | {la:.3f} | {lf:.3f} | {ca:.3f} | {cf:.3f} |")
+        ca, cf, _ = row["cv_last2_occ"]
+        va, vf, _ = row["cv_vel_occ"]
+        lines.append(
+            f"| {speed:.1f} | {n} | {la:.3f} | {lf:.3f} | {ca:.3f} | {cf:.3f} | {va:.3f} | {vf:.3f} |"
+        )
     lines.append("")
     lines.append(
         "ADE: mean Euclidean error over the 10 waypoints (m); FDE: error of the last one (1 s ahead)."
@@ -535,9 +550,10 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m psto_mj.predictor_train",
         description="Simulate evader trajectories, train the LSTM evader predictor, write its weights "
         "and an accuracy report (<out stem>_report.md) next to them.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument("--out", type=Path, default=Path("psto_mj/data/evader_lstm.npz"), help="weight file")
-    parser.add_argument("--episodes", type=int, default=400, help="training episodes (default 400)")
+    parser.add_argument("--episodes", type=int, default=400, help="training episodes")
     parser.add_argument("--eval-episodes", type=int, default=8, help="held-out episodes per evaluated speed")
     parser.add_argument("--seed", type=int, default=0, help="seeds data, augmentation and initialisation")
     parser.add_argument(
@@ -568,7 +584,8 @@ def main(argv: list[str] | None = None) -> int:
     t_sim = time.perf_counter() - t0
     steps = sum(len(t.xy) for t in tracks)
     print(
-        f"simulated {len(tracks)} training tracks ({steps} steps) and {len(held_out)} held-out in {t_sim:.0f} s"
+        f"simulated {len(tracks)} training tracks ({steps} steps) and {len(held_out)} held-out "
+        f"in {t_sim:.0f} s"
     )
 
     model, history = train(tracks, cfg, horizon, radius, args.seed)

@@ -86,16 +86,18 @@ class ArenaConfig:
 class RewardConfig:
     """Weights and parameters of the paper's reward (Sec. III-C-3); every term is configurable."""
 
-    w_pursuit: float = 1.0
-    """Weight of r_purs = mean + min closing speed, (m/s)."""
-    w_coord: float = 0.3
-    """Weight of r_coord = exp(-(d_mean - d_des)^2 / 2 sigma^2)."""
-    w_form: float = 0.3
-    """Weight of r_form = mean angle (rad) between closest-teammate and evader directions."""
-    w_safety: float = 1.0
-    """Weight of r_obs = mean log(min(1, d_min / d_safety))."""
-    w_time: float = 0.05
-    """Weight of r_time = -1 per step."""
+    w_pursuit: float = 0.2
+    """Weight of r_purs = mean + min closing speed, (m/s). Its sum over an episode telescopes to
+    the distance closed, so it guides without paying for stalling."""
+    w_coord: float = 0.02
+    """Weight of r_coord = exp(-(d_mean - d_des)^2 / 2 sigma^2), in [0, 1]."""
+    w_form: float = 0.02
+    """Weight of r_form = mean angle (rad) between closest-teammate and evader directions, in [0, pi]."""
+    w_safety: float = 0.5
+    """Weight of r_obs = mean log(min(1, d_min / d_safety)) (<= 0)."""
+    w_time: float = 0.1
+    """Weight of r_time = -1 per step. Larger than w_coord + pi w_form, so that no positive
+    per-step term makes waiting pay: capturing sooner is always worth more."""
     d_des: float = 3.0
     """Desired mean inter-pursuer distance, m."""
     sigma_coord: float = 1.5

@@ -204,6 +204,10 @@ class APFEvader:
     def speed(self) -> float:
         return float(self._prm[0])
 
+    def set_conditions(self, speed: float, capture_radius: float) -> None:
+        """Change the evader's speed and the capture radius it plans against (next decision on)."""
+        self._prm[0], self._prm[3] = float(speed), float(capture_radius)
+
     def reset(self, rng: np.random.Generator, heading: np.ndarray | None = None) -> None:
         """Start a new episode with its own random stream and initial heading."""
         self._rng = rng

@@ -15,6 +15,7 @@ the evader's APF runs on the true state; the flight loop runs; then outcome, per
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
@@ -33,7 +34,7 @@ from psto_mj.tasks.lidar import Lidar
 from psto_mj.tasks.perception import Perception
 from psto_mj.tasks.quadrotor import ANGULAR_DRAG, LINEAR_DRAG, Quadrotor, layout_indices
 from psto_mj.tasks.randomization import AirframeState
-from psto_mj.tasks.rewards import dense_terms, total_reward
+from psto_mj.tasks.rewards import TERMS, dense_terms, total_reward
 
 DIVERGENCE_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQACC),
@@ -115,6 +116,8 @@ class PursuitTask(composer.Task):
         self.step_count = 0
         self.obstacles = np.zeros((0, 2))
         self.reward_terms: dict[str, float] = {}
+        self.episode_terms: dict[str, float] = {}
+        """Sums of the unweighted dense reward terms over the current episode, "reward/<term>"."""
         self.collided_with: list[str] = []
         self._reward = 0.0
         self._rng = np.random.default_rng(0)
@@ -160,6 +163,19 @@ class PursuitTask(composer.Task):
 
         v = self.config.pursuer_max_speed
         return specs.BoundedArray((self.num_pursuers, 2), np.float64, -v, v, name="body_velocity")
+
+    def configure_episodes(self, **changes) -> None:
+        """Change episode conditions from the next reset on, without rebuilding the world.
+
+        Accepts ``evader_speed``, ``num_obstacles`` and ``capture_radius`` (the curriculum moves
+        these); the team size and the arena are fixed by the compiled model.
+        """
+        allowed = {"evader_speed", "num_obstacles", "capture_radius"}
+        unknown = set(changes) - allowed
+        if unknown:
+            raise ValueError(f"configure_episodes accepts {sorted(allowed)}, got {sorted(unknown)}")
+        self.config = dataclasses.replace(self.config, **changes)
+        self._evader_policy.set_conditions(self.config.evader_speed, self.config.capture_radius)
 
     def after_compile(self, physics, random_state) -> None:
         model = physics.model.ptr
@@ -225,6 +241,7 @@ class PursuitTask(composer.Task):
         self._prev_action = np.zeros((cfg.num_pursuers, 2))
         self._reward = 0.0
         self.reward_terms = {}
+        self.episode_terms = {f"reward/{k}": 0.0 for k in TERMS}
         self._warnings0 = self._warning_count(data)
         self._snapshot_valid = False
         self._in_episode = True
@@ -263,6 +280,8 @@ class PursuitTask(composer.Task):
         self._update_snapshot()
         self.outcome = self._judge_outcome()
         self._reward = total_reward(self.reward_terms, self.outcome, self.config.reward)
+        for k, v in self.reward_terms.items():
+            self.episode_terms[f"reward/{k}"] += v
 
     def get_reward(self, physics) -> float:
         return self._reward

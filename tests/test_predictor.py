@@ -165,3 +165,18 @@ def test_missing_or_bad_weights_give_a_clear_error(tmp_path) -> None:
 def test_shipped_weights_are_small() -> None:
     path = default_weights_path()
     assert path.is_file() and path.stat().st_size < 1_000_000
+
+
+def test_task_runs_with_the_lstm_predictor() -> None:
+    """The perception pipeline steps the LSTM (eq. 4 effective positions) inside the real task."""
+    from psto_mj.tasks import make_env
+
+    env = make_env(2, 2, 1.2, seed=0, predictor="lstm", **{"lidar.enabled": False})
+    env.reset()
+    assert isinstance(env.task._perception.intent.predictor, LSTMPredictor)
+    for _ in range(15):
+        env.step(np.zeros((2, 2)))
+    pred = env.task.perception["evader_prediction"]
+    assert pred.shape == (2, H + 1, 3) and np.isfinite(pred).all()
+    # The first waypoint is within one fast step of the current effective position.
+    assert np.linalg.norm(pred[:, 1, :2] - pred[:, 0, :2], axis=-1).max() < 0.5

@@ -1,0 +1,126 @@
+"""The progressive training curriculum (paper Sec. III-C-4).
+
+Stages raise the evader's speed and the obstacle count, shrink the capture radius from a large
+start, and grow the team 2 -> 3 -> 4. A stage advances when the success rate over its last
+``window`` finished episodes reaches ``advance_at`` (and at least ``min_episodes`` ran in it).
+The state (stage index and recent outcomes) goes into every checkpoint, so a resumed run
+continues where it was.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Stage:
+    """Episode conditions of one curriculum stage; each episode samples within the ranges."""
+
+    team_size: int
+    speed: tuple[float, float]
+    """Evader speed range, m/s."""
+    obstacles: tuple[int, int]
+    """Obstacle count range (inclusive)."""
+    capture_radius: float
+    """m."""
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.team_size <= 4:
+            raise ValueError(f"Stage.team_size must be in [1, 4], got {self.team_size}")
+        if not 0 <= self.speed[0] <= self.speed[1] <= 2.5:
+            raise ValueError(f"Stage.speed must be an interval within [0, 2.5] m/s, got {self.speed}")
+        if not 0 <= self.obstacles[0] <= self.obstacles[1] <= 9:
+            raise ValueError(f"Stage.obstacles must be an interval within [0, 9], got {self.obstacles}")
+        if not 0.3 <= self.capture_radius <= 5.0:
+            raise ValueError(f"Stage.capture_radius must be in [0.3, 5.0] m, got {self.capture_radius}")
+
+    def sample(self, rng: np.random.Generator) -> dict[str, float | int]:
+        """Conditions for one episode (``configure_episodes`` keyword arguments)."""
+        return {
+            "evader_speed": float(rng.uniform(*self.speed)),
+            "num_obstacles": int(rng.integers(self.obstacles[0], self.obstacles[1] + 1)),
+            "capture_radius": self.capture_radius,
+        }
+
+
+DEFAULT_STAGES: tuple[Stage, ...] = (
+    Stage(2, (0.4, 0.8), (0, 3), 2.4),
+    Stage(2, (0.6, 1.0), (0, 6), 2.0),
+    Stage(2, (0.8, 1.2), (0, 9), 1.7),
+    Stage(2, (0.8, 1.6), (0, 9), 1.4),
+    Stage(2, (0.8, 2.0), (0, 9), 1.4),
+    Stage(3, (0.8, 2.0), (0, 9), 1.4),
+    Stage(4, (0.8, 2.0), (0, 9), 1.4),
+)
+
+
+@dataclass
+class Curriculum:
+    """Stage bookkeeping.
+
+    Args:
+        stages: the stages in order.
+        advance_at: success rate that advances a stage.
+        window: finished episodes the success rate is measured over.
+        min_episodes: episodes a stage runs at least.
+    """
+
+    stages: tuple[Stage, ...] = DEFAULT_STAGES
+    advance_at: float = 0.8
+    window: int = 200
+    min_episodes: int = 200
+    stage: int = 0
+    episodes_in_stage: int = 0
+    recent: deque = field(default_factory=deque)
+
+    def __post_init__(self) -> None:
+        if not self.stages:
+            raise ValueError("a curriculum needs at least one stage")
+        if not 0.0 < self.advance_at <= 1.0:
+            raise ValueError(f"Curriculum.advance_at must be in (0, 1], got {self.advance_at}")
+        if self.window < 1 or self.min_episodes < 0:
+            raise ValueError("Curriculum.window must be >= 1 and min_episodes >= 0")
+        self.recent = deque(self.recent, maxlen=self.window)
+
+    @property
+    def current(self) -> Stage:
+        return self.stages[self.stage]
+
+    @property
+    def team_sizes(self) -> list[int]:
+        return sorted({s.team_size for s in self.stages})
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean(self.recent)) if self.recent else 0.0
+
+    def record(self, successes: list[bool]) -> bool:
+        """Add finished episodes of the current stage; returns True when the stage advanced."""
+        for s in successes:
+            self.recent.append(bool(s))
+        self.episodes_in_stage += len(successes)
+        last = self.stage == len(self.stages) - 1
+        ready = len(self.recent) >= self.window and self.episodes_in_stage >= self.min_episodes
+        if not last and ready and self.success_rate >= self.advance_at:
+            self.stage += 1
+            self.episodes_in_stage = 0
+            self.recent.clear()
+            return True
+        return False
+
+    def state_dict(self) -> dict:
+        return {"stage": self.stage, "episodes_in_stage": self.episodes_in_stage, "recent": list(self.recent)}
+
+    def load_state_dict(self, state: dict) -> None:
+        stage = int(state["stage"])
+        if not 0 <= stage < len(self.stages):
+            raise ValueError(
+                f"checkpoint curriculum stage {stage} does not exist in this curriculum "
+                f"({len(self.stages)} stages)"
+            )
+        self.stage = stage
+        self.episodes_in_stage = int(state.get("episodes_in_stage", 0))
+        self.recent = deque((bool(x) for x in state.get("recent", [])), maxlen=self.window)

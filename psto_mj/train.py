@@ -1,0 +1,516 @@
+"""Train the PSTO policy with MAPPO on rsl-rl: ``python -m psto_mj.train --help``.
+
+    python -m psto_mj.train --preset smoke --out runs/smoke          # minutes, checks the pipeline
+    python -m psto_mj.train --preset default --out runs/default      # learns on a laptop CPU
+    python -m psto_mj.train --resume runs/default                    # continue where it stopped
+
+A run directory holds ``config.json`` (the resolved configuration), ``progress.csv`` (one row
+per iteration), TensorBoard event files, checkpoints ``model_<iteration>.pt`` and
+``latest.pt`` (written atomically: a killed run loses at most one save interval),
+``policy.onnx`` (the final actor, with the encoder configuration in its metadata) and
+``learning_curve.png``.
+
+Scale-out: simulation runs in ``--workers`` processes on one machine; across GPUs and nodes,
+launch with ``torchrun --nproc-per-node G -m psto_mj.train ...``: rsl-rl's NCCL data-parallel
+PPO runs one learner per GPU (device ``cuda:$LOCAL_RANK``), every rank simulates its own
+worlds with a seed offset by its rank, and only rank 0 writes logs and checkpoints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import dataclasses
+import io
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# Idle OpenMP threads should sleep, not spin: the learner shares the cores with simulation workers.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+import torch  # noqa: E402
+
+from psto_mj.curriculum import DEFAULT_STAGES, Curriculum, Stage
+from psto_mj.policies.learned import (
+    CHECKPOINT_FORMAT,
+    DEFAULT_ACTOR_CFG,
+    LearnedPolicy,
+    PolicyLoadError,
+    beta_distribution_cfg,
+)
+from psto_mj.tasks.config import TaskConfig, apply_overrides, config_to_dict
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run depends on (saved as config.json and in every checkpoint)."""
+
+    preset: str = "default"
+    num_envs: int = 48
+    """rsl-rl environments = agent rows (worlds x pursuers); a multiple of 12 for teams of 2, 3, 4."""
+    workers: int = 2
+    """Simulation processes (0: simulate in the learner's process)."""
+    iterations: int = 2000
+    steps_per_env: int = 64
+    """Rollout length per iteration (policy steps per row)."""
+    save_interval: int = 25
+    seed: int = 0
+    learning_rate: float = 3e-4
+    epochs: int = 4
+    mini_batches: int = 4
+    clip: float = 0.2
+    gamma: float = 0.99
+    lam: float = 0.95
+    entropy_coef: float = 0.003
+    value_loss_coef: float = 1.0
+    desired_kl: float = 0.01
+    max_grad_norm: float = 1.0
+    mixed_precision: bool = False
+    """bf16 autocast in the update (faster on CPUs with AMX; check the PPO ratios if you turn it on)."""
+    learner_threads: int = 2
+    actor: dict = field(default_factory=lambda: json.loads(json.dumps(DEFAULT_ACTOR_CFG)))
+    critic_hidden: tuple[int, ...] = (256, 256)
+    advance_at: float = 0.8
+    window: int = 200
+    min_episodes: int = 200
+    stages: tuple[dict, ...] = tuple(dataclasses.asdict(s) for s in DEFAULT_STAGES)
+    task: dict = field(default_factory=lambda: {"randomization": {"enabled": True}})
+    """TaskConfig overrides for training (domain randomisation on)."""
+
+    def __post_init__(self) -> None:
+        for name in ("num_envs", "iterations", "steps_per_env", "save_interval", "epochs", "mini_batches"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise ValueError(
+                    f"TrainConfig.{name} must be a positive integer, got {getattr(self, name)!r}"
+                )
+        if self.workers < 0:
+            raise ValueError(f"TrainConfig.workers must be >= 0, got {self.workers}")
+        if (self.num_envs * self.steps_per_env) % self.mini_batches:
+            raise ValueError("num_envs x steps_per_env must be divisible by mini_batches")
+        self.curriculum()  # validates the stages
+        apply_overrides(TaskConfig(), self.task)  # validates the task overrides
+
+    def curriculum(self) -> Curriculum:
+        stages = tuple(
+            Stage(**{**s, "speed": tuple(s["speed"]), "obstacles": tuple(s["obstacles"])})
+            for s in self.stages
+        )
+        return Curriculum(stages, self.advance_at, self.window, self.min_episodes)
+
+    def rsl_rl_cfg(self, max_speed: float) -> dict[str, Any]:
+        """The runner configuration rsl-rl 5.x reads."""
+        return {
+            "num_steps_per_env": self.steps_per_env,
+            "save_interval": self.save_interval,
+            "obs_groups": {"actor": ["psto", "proprio"], "critic": ["critic"]},
+            "check_for_nan": True,
+            "logger": "tensorboard",
+            "algorithm": {
+                "class_name": "PPO",
+                "learning_rate": self.learning_rate,
+                "num_learning_epochs": self.epochs,
+                "num_mini_batches": self.mini_batches,
+                "clip_param": self.clip,
+                "gamma": self.gamma,
+                "lam": self.lam,
+                "entropy_coef": self.entropy_coef,
+                "value_loss_coef": self.value_loss_coef,
+                "desired_kl": self.desired_kl,
+                "schedule": "adaptive",
+                "max_grad_norm": self.max_grad_norm,
+                "use_mixed_precision": self.mixed_precision,
+            },
+            "actor": {
+                "class_name": "psto_mj.policies.actor:PSTOActor",
+                **self.actor,
+                "distribution_cfg": beta_distribution_cfg(max_speed),
+            },
+            "critic": {
+                "class_name": "MLPModel",
+                "hidden_dims": list(self.critic_hidden),
+                "activation": "elu",
+                "obs_normalization": True,
+            },
+        }
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # Minutes on 2 cores: checks that everything runs end to end (does not learn much).
+    "smoke": {
+        "num_envs": 12,
+        "workers": 2,
+        "iterations": 30,
+        "steps_per_env": 32,
+        "save_interval": 10,
+        "epochs": 2,
+        "mini_batches": 2,
+        "window": 20,
+        "min_episodes": 20,
+    },
+    # Learns on a laptop CPU in hours (see README for its curve).
+    "default": {},
+    # The paper's scale (1024 environments on a GPU in OmniDrones); use with many workers / torchrun.
+    "paper": {
+        "num_envs": 1032,
+        "workers": 16,
+        "iterations": 5000,
+        "steps_per_env": 32,
+        "mini_batches": 8,
+        "window": 1000,
+        "min_episodes": 2000,
+    },
+}
+
+
+def make_config(preset: str, **overrides: Any) -> TrainConfig:
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    values = {**PRESETS[preset], **{k: v for k, v in overrides.items() if v is not None}}
+    return TrainConfig(preset=preset, **values)
+
+
+# ------------------------------------------------------------------------------------------ checkpoints
+def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
+    """Write atomically: a crash mid-write never leaves a broken checkpoint behind."""
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | Path) -> tuple[dict[str, Any], Path]:
+    """A training checkpoint by file or run directory (its latest.pt), validated."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "latest.pt"
+    if not path.is_file():
+        raise PolicyLoadError(f"checkpoint {path} does not exist")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:
+        raise PolicyLoadError(f"{path} is not a readable checkpoint (corrupt or truncated?): {err}") from err
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT or "train_config" not in data:
+        raise PolicyLoadError(f"{path} is not a psto_mj training checkpoint")
+    return data, path
+
+
+class _Run:
+    """Training loop around rsl-rl's PPO: rollout, update, log, checkpoint."""
+
+    def __init__(
+        self, cfg: TrainConfig, out: Path | None, resume: dict[str, Any] | None, quiet: bool
+    ) -> None:
+        from rsl_rl.runners import OnPolicyRunner
+
+        from psto_mj.vecenv import PursuitVecEnv
+
+        self.cfg, self.out, self.quiet = cfg, out, quiet
+        rank = int(os.environ.get("RANK", "0"))
+        world = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = rank
+        device = f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}" if world > 1 else "cpu"
+        torch.set_num_threads(max(1, cfg.learner_threads))
+        torch.manual_seed(cfg.seed + 1000 * rank)
+        np.random.seed(cfg.seed + 1000 * rank)
+
+        self.task = apply_overrides(TaskConfig(), cfg.task)
+        self.curriculum = cfg.curriculum()
+        if resume is not None:
+            self.curriculum.load_state_dict(resume["curriculum"])
+        # Resumed runs continue with fresh episodes: the world seeds move on with the iteration.
+        seed = cfg.seed + 1000 * rank + (resume or {}).get("iteration", 0)
+        self.env = PursuitVecEnv(
+            cfg.num_envs,
+            self.curriculum,
+            cfg.task,
+            cfg.workers,
+            seed=seed,
+            max_episode_steps=self.task.episode_steps,
+        )
+        log_dir = str(out) if (out is not None and rank == 0) else None
+        with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the models; config.json has them
+            self.runner = OnPolicyRunner(
+                self.env, cfg.rsl_rl_cfg(self.task.pursuer_max_speed), log_dir, device
+            )
+        self.iteration = 0
+        self.samples = 0
+        self.wall = 0.0
+        if resume is not None:
+            try:
+                self.runner.alg.load(resume, None, strict=True)
+            except (RuntimeError, KeyError, ValueError) as err:
+                raise PolicyLoadError(
+                    f"the checkpoint does not fit this configuration's networks (another architecture?): "
+                    f"{str(err).splitlines()[0]}"
+                ) from err
+            self.iteration = int(resume["iteration"])
+            self.samples = int(resume.get("samples", 0))
+            self.wall = float(resume.get("wall_time", 0.0))
+
+    def checkpoint(self) -> dict[str, Any]:
+        payload = self.runner.alg.save()
+        payload.update(  # "iteration": PPO iterations completed (the next one to run)
+            format=CHECKPOINT_FORMAT,
+            iter=self.iteration,
+            iteration=self.iteration,
+            samples=self.samples,
+            wall_time=self.wall,
+            stage=self.curriculum.stage,
+            curriculum=self.curriculum.state_dict(),
+            actor_cfg=self.cfg.actor,
+            psto=dataclasses.asdict(self.task.psto),
+            max_speed=self.task.pursuer_max_speed,
+            task=config_to_dict(self.task),
+            train_config=dataclasses.asdict(self.cfg),
+        )
+        return payload
+
+    def save(self) -> None:
+        if self.out is None or self.rank != 0:
+            return
+        payload = self.checkpoint()
+        save_checkpoint(self.out / f"model_{self.iteration}.pt", payload)
+        save_checkpoint(self.out / "latest.pt", payload)
+
+    def learn(self, iterations: int) -> None:
+        from tqdm import tqdm
+
+        runner, alg, env = self.runner, self.runner.alg, self.env
+        obs = env.get_observations()
+        alg.train_mode()
+        if runner.is_distributed:
+            alg.broadcast_parameters()
+        runner.logger.init_logging_writer()
+        end = self.iteration + iterations
+        bar = tqdm(
+            total=iterations, desc="train", unit="it", disable=self.quiet or self.rank != 0, mininterval=2.0
+        )
+        progress = self._progress_writer()
+        try:
+            while self.iteration < end:
+                t0 = time.time()
+                outcomes: list[str] = []
+                # Batch inference of a few dozen rows is fastest on one thread, and OpenMP threads
+                # that spin while the simulation workers hold the cores cost 100x (measured).
+                torch.set_num_threads(1)
+                with torch.inference_mode():
+                    for _ in range(self.cfg.steps_per_env):
+                        actions = alg.act(obs)
+                        obs, rewards, dones, extras = env.step(actions)
+                        alg.process_env_step(obs, rewards, dones, extras)
+                        runner.logger.process_env_step(rewards, dones, extras, None)
+                        outcomes += [ep["outcome"] for ep in env.finished_episodes]
+                    t1 = time.time()
+                    alg.compute_returns(obs)
+                torch.set_num_threads(max(1, self.cfg.learner_threads))
+                loss = alg.update()
+                t2 = time.time()
+                self.samples += self.cfg.steps_per_env * self.cfg.num_envs
+                self.wall += t2 - t0
+                runner.current_learning_iteration = self.iteration
+                with contextlib.redirect_stdout(io.StringIO()):
+                    runner.logger.log(
+                        self.iteration,
+                        0,
+                        end,
+                        t1 - t0,
+                        t2 - t1,
+                        loss,
+                        alg.learning_rate,
+                        alg.get_policy().output_std,
+                        None,
+                    )
+                row = self._row(outcomes, t1 - t0, t2 - t1, loss)
+                if progress is not None:
+                    progress.writerow(row)
+                bar.update(1)
+                bar.set_postfix(
+                    stage=row["stage"],
+                    sr=f"{row['success_rate']:.2f}",
+                    ret=f"{row['mean_return']:.1f}",
+                    fps=int(row["samples_per_s"]),
+                )
+                self.iteration += 1
+                if self.iteration % self.cfg.save_interval == 0:
+                    self.save()
+        except KeyboardInterrupt:
+            print("\ninterrupted: saving a checkpoint", file=sys.stderr)
+            raise
+        finally:
+            bar.close()
+            self.save()
+            if progress is not None:
+                self._progress_file.close()
+
+    def _progress_writer(self):
+        if self.out is None or self.rank != 0:
+            return None
+        path = self.out / "progress.csv"
+        new = not path.exists()
+        self._progress_file = open(path, "a", newline="")  # noqa: SIM115 (open for the whole run)
+        writer = csv.DictWriter(self._progress_file, fieldnames=PROGRESS_FIELDS)
+        if new:
+            writer.writeheader()
+        return writer
+
+    def _row(self, outcomes: list[str], collect: float, learn: float, loss: dict) -> dict[str, Any]:
+        rewards = list(self.runner.logger.rewbuffer)
+        n = len(outcomes)
+        return {
+            "iteration": self.iteration,
+            "samples": self.samples,
+            "wall_time": round(self.wall, 2),
+            "stage": self.curriculum.stage,
+            "episodes": n,
+            "success_rate": outcomes.count("capture") / n if n else float("nan"),
+            "collision_rate": outcomes.count("collision") / n if n else float("nan"),
+            "curriculum_success_rate": round(self.curriculum.success_rate, 4),
+            "mean_return": float(np.mean(rewards)) if rewards else float("nan"),
+            "collect_s": round(collect, 3),
+            "learn_s": round(learn, 3),
+            "samples_per_s": self.cfg.steps_per_env * self.cfg.num_envs / max(collect + learn, 1e-9),
+            "value_loss": loss.get("value", float("nan")),
+            "entropy": loss.get("entropy", float("nan")),
+            "learning_rate": self.runner.alg.learning_rate,
+        }
+
+    def close(self) -> None:
+        self.env.close()
+
+
+PROGRESS_FIELDS = [
+    "iteration",
+    "samples",
+    "wall_time",
+    "stage",
+    "episodes",
+    "success_rate",
+    "collision_rate",
+    "curriculum_success_rate",
+    "mean_return",
+    "collect_s",
+    "learn_s",
+    "samples_per_s",
+    "value_loss",
+    "entropy",
+    "learning_rate",
+]
+
+
+def plot_learning_curve(run_dir: Path) -> Path | None:
+    """learning_curve.png from progress.csv: success rate and return against samples, stages shaded."""
+    path = run_dir / "progress.csv"
+    if not path.exists():
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return None
+    x = np.array([float(r["samples"]) for r in rows]) / 1e6
+    sr = np.array([float(r["success_rate"]) for r in rows])
+    ret = np.array([float(r["mean_return"]) for r in rows])
+    stage = np.array([int(r["stage"]) for r in rows])
+    smooth = lambda v, k=10: np.convolve(np.nan_to_num(v), np.ones(k) / k, mode="same") if len(v) >= k else v  # noqa: E731
+    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    a.plot(x, sr, ".", alpha=0.25, color="tab:blue")
+    a.plot(x, smooth(sr), color="tab:blue", label="capture rate (training episodes)")
+    a.set_ylabel("success rate")
+    a.set_ylim(0, 1)
+    b.plot(x, ret, color="tab:green")
+    b.set_ylabel("mean episode return")
+    b.set_xlabel("agent-steps (millions)")
+    for ax in (a, b):
+        for s in np.unique(stage):
+            xs = x[stage == s]
+            ax.axvspan(xs.min(), xs.max(), color=f"C{s % 10}", alpha=0.06)
+    a.set_title("PSTO training (shaded: curriculum stages)")
+    a.legend(loc="lower right")
+    fig.tight_layout()
+    out = run_dir / "learning_curve.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def train(cfg: TrainConfig, out: Path, resume: dict[str, Any] | None = None, quiet: bool = False) -> Path:
+    """Run training into ``out``; returns the path of the exported ONNX policy."""
+    out.mkdir(parents=True, exist_ok=True)
+    run = _Run(cfg, out, resume, quiet)
+    try:
+        if run.rank == 0:
+            (out / "config.json").write_text(
+                json.dumps({"train": dataclasses.asdict(cfg), "task": config_to_dict(run.task)}, indent=2)
+            )
+        remaining = cfg.iterations - run.iteration
+        if remaining > 0:
+            run.learn(remaining)
+    finally:
+        run.close()
+    onnx_path = out / "policy.onnx"
+    if run.rank == 0:
+        LearnedPolicy(out / "latest.pt").export_onnx(onnx_path)
+        plot_learning_curve(out)
+    return onnx_path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m psto_mj.train",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--preset", default=None, help=f"one of {', '.join(PRESETS)} (default: default)")
+    parser.add_argument("--out", default=None, help="run directory (default: runs/<preset>)")
+    parser.add_argument("--resume", default=None, help="checkpoint or run directory to continue from")
+    parser.add_argument("--seed", type=int, default=None, help="seed (default: 0)")
+    parser.add_argument(
+        "--num-envs", type=int, default=None, help="agent rows (worlds x pursuers), multiple of 12"
+    )
+    parser.add_argument("--iterations", type=int, default=None, help="total PPO iterations")
+    parser.add_argument("--workers", type=int, default=None, help="simulation processes (0: in-process)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    overrides = {
+        "seed": args.seed,
+        "num_envs": args.num_envs,
+        "iterations": args.iterations,
+        "workers": args.workers,
+    }
+    resume = None
+    try:
+        if args.resume:
+            resume, ckpt = load_checkpoint(args.resume)
+            saved = resume["train_config"]
+            preset = args.preset or saved["preset"]
+            keep = {k: v for k, v in saved.items() if k not in ("preset",)}
+            keep["stages"] = tuple(keep["stages"])
+            keep["critic_hidden"] = tuple(keep["critic_hidden"])
+            cfg = TrainConfig(
+                **{**keep, "preset": preset, **{k: v for k, v in overrides.items() if v is not None}}
+            )
+            if cfg.actor != saved["actor"]:
+                raise PolicyLoadError("the checkpoint's actor architecture differs from the configuration")
+            out = Path(args.out) if args.out else ckpt.parent
+        else:
+            cfg = make_config(args.preset or "default", **overrides)
+            out = Path(args.out) if args.out else Path("runs") / cfg.preset
+    except (ValueError, PolicyLoadError) as err:
+        parser.error(str(err))
+    onnx_path = train(cfg, out, resume, quiet=args.quiet)
+    print(f"{out}: checkpoint latest.pt, policy {onnx_path.name}, curve learning_curve.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,176 @@
+"""Training: the VecEnv, the actor's action range, ONNX export, checkpoints, resume, bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from psto_mj.curriculum import Curriculum, Stage
+from psto_mj.policies.learned import LearnedPolicy, PolicyLoadError
+from psto_mj.tasks.pursuit import GLOBAL_STATE_DIM
+from psto_mj.train import load_checkpoint, make_config
+from psto_mj.vecenv import PursuitVecEnv
+
+FAST = {"perception": True, "episode_steps": 40}
+
+
+@pytest.fixture(scope="module")
+def vecenv():
+    env = PursuitVecEnv(12, Curriculum(), FAST, num_workers=0, seed=3, max_episode_steps=40)
+    yield env
+    env.close()
+
+
+def test_vecenv_shapes_dtypes_and_auto_reset(vecenv):
+    obs = vecenv.get_observations()
+    assert obs["psto"].shape == (12, 2, 6, 120) and obs["psto"].dtype == torch.float32
+    assert obs["proprio"].shape == (12, 12) and obs["proprio"].dtype == torch.float32
+    assert obs["critic"].shape == (12, GLOBAL_STATE_DIM) and obs["critic"].dtype == torch.float32
+    finished = 0
+    for _ in range(45):  # past the 40-step limit: every world ends and restarts once
+        obs, rew, dones, extras = vecenv.step(torch.zeros(12, 2))
+        assert rew.shape == (12,) and rew.dtype == torch.float32
+        assert dones.shape == (12,) and extras["time_outs"].shape == (12,)
+        # Pursuers of one world share the reward and end together.
+        assert torch.equal(rew.view(6, 2)[:, 0], rew.view(6, 2)[:, 1])
+        assert torch.equal(dones.view(6, 2)[:, 0], dones.view(6, 2)[:, 1])
+        finished += int(dones.sum()) // 2
+        if "Outcome/timeout" in extras["log"]:
+            assert extras["time_outs"].any()
+    assert finished >= 6
+    assert vecenv.episode_length_buf.max() < 40
+
+
+def test_critic_rows_differ_between_agents_of_one_world(vecenv):
+    critic = vecenv.get_observations()["critic"].view(6, 2, -1)
+    assert not torch.allclose(critic[:, 0], critic[:, 1])
+    np.testing.assert_array_equal(critic[:, 0, :4].numpy(), np.tile([1, 0, 0, 0], (6, 1)))  # agent index
+    np.testing.assert_array_equal(critic[:, 1, :4].numpy(), np.tile([0, 1, 0, 0], (6, 1)))
+
+
+def test_beta_samples_map_to_the_speed_limit_range(vecenv):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        policy = LearnedPolicy.untrained(1)
+    obs = vecenv.get_observations()
+    samples = torch.cat([policy.actor(obs, stochastic_output=True) for _ in range(200)])
+    assert samples.min() >= -0.8 and samples.max() <= 0.8
+    assert samples.min() < -0.7 and samples.max() > 0.7  # the whole range is reachable
+    mean = policy.actor(obs)
+    assert mean.abs().max() < 0.1  # untrained Beta head starts near uniform: mean ~ 0 m/s
+
+
+def test_onnx_export_matches_torch(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        policy = LearnedPolicy.untrained(2)
+        # Give the head non-trivial weights so the comparison means something.
+        torch.manual_seed(0)
+        for p in policy.actor.parameters():
+            p.data.normal_(0, 0.3)
+        path = policy.export_onnx(tmp_path / "p.onnx")
+    onnx_policy = LearnedPolicy(path)
+    rng = np.random.default_rng(0)
+    psto = rng.uniform(0, 10, (5, 2, 6, 120)).astype(np.float32)
+    psto[:, 1] = rng.normal(0, 1, (5, 6, 120))
+    proprio = rng.normal(0, 1, (5, 12)).astype(np.float32)
+    a, b = policy.act_arrays(psto, proprio), onnx_policy.act_arrays(psto, proprio)
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    assert np.abs(a).max() > 0.05
+    assert onnx_policy.psto == policy.psto and onnx_policy.max_speed == 0.8
+
+
+def run_cli(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "psto_mj.train", *args], capture_output=True, text=True,
+                          timeout=timeout)  # fmt: skip
+
+
+def test_smoke_run_writes_everything_and_resumes(tmp_path):
+    out = tmp_path / "run"
+    r = run_cli("--preset", "smoke", "--out", str(out), "--iterations", "2", "--workers", "0", "--quiet")
+    assert r.returncode == 0, r.stderr[-2000:]
+    for name in (
+        "latest.pt",
+        "model_2.pt",
+        "config.json",
+        "policy.onnx",
+        "progress.csv",
+        "learning_curve.png",
+    ):
+        assert (out / name).is_file(), name
+    assert json.loads((out / "config.json").read_text())["train"]["preset"] == "smoke"
+    ckpt, _ = load_checkpoint(out)
+    assert ckpt["iteration"] == 2 and ckpt["samples"] == 2 * 12 * 32
+    # Pretend the curriculum had advanced, then resume: stage, iteration and optimiser carry on.
+    ckpt["curriculum"]["stage"] = 1
+    torch.save(ckpt, out / "latest.pt")
+    r = run_cli("--resume", str(out), "--iterations", "3", "--workers", "0", "--quiet")
+    assert r.returncode == 0, r.stderr[-2000:]
+    resumed, _ = load_checkpoint(out)
+    assert resumed["iteration"] == 3 and resumed["stage"] == 1
+    rows = (out / "progress.csv").read_text().strip().splitlines()
+    assert [int(line.split(",")[0]) for line in rows[1:]] == [0, 1, 2]
+    assert rows[-1].split(",")[3] == "1"  # the resumed iteration ran in stage 1
+    policy = LearnedPolicy(out / "policy.onnx")
+    assert policy.meta["iteration"] == 3
+
+
+def test_bad_inputs_get_clear_errors(tmp_path):
+    r = run_cli("--preset", "huge")
+    assert r.returncode == 2 and "unknown preset 'huge'" in r.stderr and "Traceback" not in r.stderr
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    r = run_cli("--resume", str(bad))
+    assert r.returncode == 2 and "not a readable checkpoint" in r.stderr
+    with pytest.raises(PolicyLoadError, match="not a readable checkpoint"):
+        LearnedPolicy(bad)
+    # A checkpoint whose actor has other layer sizes: the architecture check names it.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        actor = LearnedPolicy.untrained(0).actor
+    state = actor.state_dict()
+    state["mlp.0.weight"] = torch.zeros(64, state["mlp.0.weight"].shape[1])
+    fake = {"format": "psto_mj.checkpoint", "actor_cfg": {"hidden_dims": [256, 128]}, "actor_state_dict": state,
+            "psto": {}, "max_speed": 0.8}  # fmt: skip
+    torch.save(fake, tmp_path / "other.pt")
+    with pytest.raises(PolicyLoadError, match="another architecture"):
+        LearnedPolicy(tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="multiple of 12"):
+        PursuitVecEnv(10, Curriculum(), FAST, num_workers=0)
+    with pytest.raises(ValueError, match="unknown preset"):
+        make_config("nope")
+
+
+def test_curriculum_advances_on_success_rate_and_keeps_its_state():
+    c = Curriculum((Stage(2, (0.5, 0.5), (0, 0), 2.0), Stage(3, (1.0, 1.0), (0, 3), 1.4)), 0.75, 8, 10)
+    assert not c.record([True] * 9)  # fewer than min_episodes in the stage
+    assert c.record([True])  # 10 episodes, success 1.0 over the last 8
+    assert c.stage == 1 and c.current.team_size == 3 and c.success_rate == 0.0
+    assert not c.record([True] * 50)  # the last stage stays
+    clone = Curriculum(c.stages, 0.75, 8, 10)
+    clone.load_state_dict(c.state_dict())
+    assert clone.stage == 1 and clone.success_rate == 1.0
+    sample = c.current.sample(np.random.default_rng(0))
+    assert sample["evader_speed"] == 1.0 and 0 <= sample["num_obstacles"] <= 3
+
+
+def test_team_size_change_rebuilds_worlds_with_the_same_rows():
+    stages = (Stage(2, (0.0, 0.0), (0, 0), 5.0), Stage(3, (0.0, 0.0), (0, 0), 5.0))
+    env = PursuitVecEnv(6, Curriculum(stages, 0.5, 2, 2), {"perception": False}, num_workers=0)
+    try:
+        assert env.team == 2 and env.num_worlds == 3
+        for _ in range(60):  # a 5 m capture radius: the team captures quickly, the stage advances
+            obs, rew, dones, extras = env.step(torch.full((6, 2), 0.8) * torch.tensor([1.0, 0.0]))
+            if env.team == 3:
+                break
+        assert env.team == 3 and env.num_worlds == 2
+        assert dones.all() and extras["time_outs"].all()
+        assert obs["psto"].shape[0] == 6 and obs["critic"][:, :4].sum(0).tolist() == [2, 2, 2, 0]
+    finally:
+        env.close()
