@@ -559,12 +559,7 @@ class SharedStateEstimator:
         if not t > self._t:  # also rejects NaN
             raise ValueError(f"SharedStateEstimator.step t={t!r} must exceed the previous t={self._t!r}")
         n = self.num_pursuers
-        own = np.asarray(own_states, dtype=np.float64)
-        if own.shape != (n, 6):
-            raise ValueError(f"own_states has shape {own.shape}; expected ({n}, 6)")
-        if np.count_nonzero(np.isfinite(own)) != 6 * n:
-            bad = np.flatnonzero(~np.isfinite(own).all(axis=1)).tolist()
-            raise ValueError(f"own_states is not finite for pursuers {bad}")
+        own = self._own_states(own_states)
         observed = np.asarray(evader_observed, dtype=bool)
         if observed.shape != (n,):
             if observed.ndim:
@@ -597,8 +592,62 @@ class SharedStateEstimator:
             rows = np.concatenate([rows[~relay_to_observer], payload[n:]])
         if rows.shape[0]:
             ids = (rows[:, _RECV] * (n + 1) + rows[:, _SUBJ]).astype(np.intp)
-            (self.bank._set if self._ideal else self.bank._update)(ids, rows[:, _STAMP], rows[:, 2:8])
+            self._fuse(ids, rows[:, _STAMP], rows[:, 2:8])
+        return self._estimate(t, own)
 
+    def fuse(
+        self,
+        t: float,
+        own_states: ArrayLike,
+        receivers: ArrayLike,
+        subjects: ArrayLike,
+        stamps: ArrayLike,
+        pos: ArrayLike,
+        vel: ArrayLike,
+    ) -> SharedEstimate:
+        """Like :meth:`step`, for messages delivered by something other than the simulated link.
+
+        The log replay calls this: a flight log says when each message arrived, so the caller
+        delivers M messages at ``t`` itself, ``receivers`` (M,) pursuer ids, ``subjects`` (M,)
+        pursuer ids or N for the evader, ``stamps`` (M,) when each state was valid, ``pos`` /
+        ``vel`` (M, 3). They are fused in the given order exactly as :meth:`step` fuses link
+        deliveries (exact states with ``LinkConfig(enabled=False)``, the Kalman filters otherwise)
+        and the estimate is built the same way. Nothing is sent on :attr:`link`.
+        """
+        t = float(t)
+        if not t > self._t:  # also rejects NaN
+            raise ValueError(f"SharedStateEstimator.fuse t={t!r} must exceed the previous t={self._t!r}")
+        n = self.num_pursuers
+        own = self._own_states(own_states)
+        recv = np.asarray(receivers, dtype=np.intp).reshape(-1)
+        subj = np.asarray(subjects, dtype=np.intp).reshape(-1)
+        if recv.shape != subj.shape:
+            raise ValueError(f"receivers {recv.shape} and subjects {subj.shape} differ in length")
+        if recv.size and (recv.min() < 0 or recv.max() >= n or subj.min() < 0 or subj.max() > n):
+            raise ValueError(f"fuse: receivers must lie in [0, {n - 1}] and subjects in [0, {n}]")
+        ids, s, z = self.bank._inputs(recv * (n + 1) + subj, stamps, pos, vel)
+        self._t = t
+        if ids.shape[0]:
+            self._fuse(ids, s, z)
+        return self._estimate(t, own)
+
+    def _own_states(self, own_states: ArrayLike) -> np.ndarray:
+        n = self.num_pursuers
+        own = np.asarray(own_states, dtype=np.float64)
+        if own.shape != (n, 6):
+            raise ValueError(f"own_states has shape {own.shape}; expected ({n}, 6)")
+        if np.count_nonzero(np.isfinite(own)) != 6 * n:
+            bad = np.flatnonzero(~np.isfinite(own).all(axis=1)).tolist()
+            raise ValueError(f"own_states is not finite for pursuers {bad}")
+        return own
+
+    def _fuse(self, ids: np.ndarray, stamps: np.ndarray, states: np.ndarray) -> None:
+        """The one fusion rule of delivered messages: exact for an ideal link, Kalman otherwise."""
+        (self.bank._set if self._ideal else self.bank._update)(ids, stamps, states)
+
+    def _estimate(self, t: float, own: np.ndarray) -> SharedEstimate:
+        """Every track extrapolated to ``t``, own states on the diagonal, as a SharedEstimate."""
+        n = self.num_pursuers
         x, age, valid = self.bank._predict(t)
         x *= valid[:, None]  # invalid entries read 0 (x is finite: inputs are checked)
         self_rows = self._self_tracks

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import zipfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -30,6 +30,19 @@ FORMAT_VERSION = 1
 N_FEATURES = 5
 """LSTM inputs per step: displacement since the previous step (2), position (2) and distance
 from the arena centre (1), see :func:`lstm_features`."""
+
+
+EXPECTED_ARRAYS = (
+    "lstm.weight_ih_l0",
+    "lstm.weight_hh_l0",
+    "lstm.bias_ih_l0",
+    "lstm.bias_hh_l0",
+    "head.0.weight",
+    "head.0.bias",
+    "head.2.weight",
+    "head.2.bias",
+)
+"""``state_dict`` names of :class:`psto_mj.predictor_train.EvaderLSTM` stored in the weight file."""
 
 
 class PredictorWeightsError(RuntimeError):
@@ -126,18 +139,6 @@ def load_weights(path: str | Path | None = None) -> tuple[dict[str, np.ndarray],
     except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile, json.JSONDecodeError) as e:
         raise PredictorWeightsError(f"evader LSTM weights at {path} are unreadable ({e}); {hint}") from e
     return arrays, meta
-
-
-EXPECTED_ARRAYS = (
-    "lstm.weight_ih_l0",
-    "lstm.weight_hh_l0",
-    "lstm.bias_ih_l0",
-    "lstm.bias_hh_l0",
-    "head.0.weight",
-    "head.0.bias",
-    "head.2.weight",
-    "head.2.bias",
-)
 
 
 class LSTMPredictor:
@@ -245,9 +246,6 @@ class LSTMPredictor:
         """Predictions (T, horizon, 3) along one track (T, 3) from a fresh history (for evaluation)."""
         self.reset(1)
         return np.concatenate([self.step(p[None]) for p in np.asarray(positions, dtype=np.float64)])
-
-
-PREDICTOR_KINDS: Sequence[str] = ("cv", "lstm")
 
 
 def make_predictor(kind: str, horizon: int, dt: float, weights: str | Path | None = None):

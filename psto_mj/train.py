@@ -83,6 +83,13 @@ class TrainConfig:
     stages: tuple[dict, ...] = tuple(dataclasses.asdict(s) for s in DEFAULT_STAGES)
     task: dict = field(default_factory=lambda: {"randomization": {"enabled": True}})
     """TaskConfig overrides for training (domain randomisation on)."""
+    bc_controller: str = "janosov"
+    """Heuristic cloned into the actor before PPO (see psto_mj.pretrain); "" to start from scratch."""
+    bc_episodes: int = 300
+    """Demonstration episodes for the warm start (0: no warm start)."""
+    bc_epochs: int = 8
+    bc_stages: int = 4
+    """The demonstrations cycle through the first ``bc_stages`` curriculum stages."""
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "iterations", "steps_per_env", "save_interval", "epochs", "mini_batches"):
@@ -153,6 +160,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "mini_batches": 2,
         "window": 20,
         "min_episodes": 20,
+        "bc_episodes": 4,
+        "bc_epochs": 1,
     },
     # Learns on a laptop CPU in hours (see README for its curve).
     "default": {},
@@ -252,6 +261,37 @@ class _Run:
             self.iteration = int(resume["iteration"])
             self.samples = int(resume.get("samples", 0))
             self.wall = float(resume.get("wall_time", 0.0))
+        elif cfg.bc_episodes > 0 and cfg.bc_controller:
+            self.warm_start()
+
+    def warm_start(self) -> None:
+        """Clone ``bc_controller`` into the actor (and fit the critic) before the first PPO iteration."""
+        from psto_mj.pretrain import clone, collect
+
+        cfg = self.cfg
+        t0 = time.time()
+        stages = list(self.curriculum.stages[: max(1, cfg.bc_stages)])
+        demos = collect(
+            cfg.bc_controller,
+            stages,
+            cfg.bc_episodes,
+            cfg.task,
+            cfg.workers,
+            cfg.seed,
+            cfg.gamma,
+            progress=not self.quiet,
+        )
+        torch.set_num_threads(max(1, cfg.learner_threads))
+        stats = clone(self.runner.alg, demos, cfg.bc_epochs, seed=cfg.seed, progress=not self.quiet)
+        self.wall += time.time() - t0
+        stats.update(
+            samples=len(demos),
+            seconds=round(time.time() - t0, 1),
+            controller=cfg.bc_controller,
+            capture_rate=demos.outcomes.count("capture") / len(demos.outcomes),
+        )
+        if self.out is not None and self.rank == 0:
+            (self.out / "warm_start.json").write_text(json.dumps(stats, indent=2))
 
     def checkpoint(self) -> dict[str, Any]:
         payload = self.runner.alg.save()
@@ -329,6 +369,7 @@ class _Run:
                 row = self._row(outcomes, t1 - t0, t2 - t1, loss)
                 if progress is not None:
                     progress.writerow(row)
+                    self._progress_file.flush()
                 bar.update(1)
                 bar.set_postfix(
                     stage=row["stage"],

@@ -238,7 +238,7 @@ class TaskConfig:
     perception: bool = True
     """Off: no LiDAR, link or PSTO (zeros); teammate and evader estimates are the true states.
     For flight-dynamics studies and the physics benchmark."""
-    predictor: str = "cv"
+    predictor: str = "lstm"
     """Evader predictor: ``lstm`` (trained weights shipped with the package) or ``cv``
     (constant-velocity extrapolation of the Kalman estimate)."""
 

@@ -10,7 +10,8 @@ from psto_mj.psto import PSTOConfig, project
 from psto_mj.tasks import make_env
 from psto_mj.tasks.lidar import LIDAR_OFFSET
 
-IDEAL = {"link.enabled": False, "lidar.noise": False}
+# Constant-velocity prediction keeps the expected cells computable by hand.
+IDEAL = {"link.enabled": False, "lidar.noise": False, "predictor": "cv"}
 
 
 def sensor_frame(points, s, i):

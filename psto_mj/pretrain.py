@@ -1,0 +1,161 @@
+"""Warm start for PPO: behaviour cloning of a heuristic pursuer into the PSTO actor.
+
+On a CPU, PPO from a random actor spends its first millions of samples learning to fly
+towards the evader at all. Cloning a heuristic first (the actor sees only its own PSTO and
+proprioception, the heuristic's action is the label) gives PPO a policy that already chases,
+and a critic fitted to the heuristic's returns; PPO then improves on it. The actor's Beta head
+is fitted on its mean (squared error, in speed-limit units) with its concentration held near
+``kappa`` (alpha + beta), so PPO starts with room to explore.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from psto_mj.curriculum import Stage
+
+
+@dataclass
+class Demonstrations:
+    """Per-row samples: observations as the actor and critic see them, the action, the return."""
+
+    psto: np.ndarray
+    proprio: np.ndarray
+    critic: np.ndarray
+    action: np.ndarray
+    returns: np.ndarray
+    outcomes: list[str]
+
+    def __len__(self) -> int:
+        return len(self.action)
+
+
+def _collect_episode(args: tuple) -> dict[str, Any]:
+    controller, stage, overrides, seed, gamma = args
+    from psto_mj.controllers import clip_speed
+    from psto_mj.policies import make_controller
+    from psto_mj.rollout import run_episode
+    from psto_mj.tasks import make_env
+
+    env = _ENVS.get(stage.team_size)
+    if env is None:
+        env = _ENVS[stage.team_size] = make_env(num_pursuers=stage.team_size, seed=seed, **overrides)
+    env.task.configure_episodes(**stage.sample(np.random.default_rng(seed)))
+    ctl = make_controller(controller)
+    rows: dict[str, list] = {"psto": [], "proprio": [], "critic": [], "action": [], "reward": []}
+    last_obs: list = [None]
+
+    def on_step(e, ts, action) -> None:
+        if action is not None:  # the previous observation and the action taken in it
+            o = last_obs[0]
+            rows["psto"].append(o["psto"].astype(np.float16))
+            rows["proprio"].append(o["proprio"])
+            rows["critic"].append(o["global_state"])
+            rows["action"].append(clip_speed(action, e.task.config.pursuer_max_speed).astype(np.float32))
+            rows["reward"].append(float(ts.reward))
+        last_obs[0] = ts.observation
+
+    result = run_episode(env, ctl, seed=seed, callback=on_step)
+    rewards = np.array(rows.pop("reward"))
+    ret = np.zeros_like(rewards)
+    acc = 0.0
+    for k in range(len(rewards) - 1, -1, -1):
+        acc = rewards[k] + gamma * acc
+        ret[k] = acc
+    out = {k: np.concatenate(v) for k, v in rows.items()}
+    out["returns"] = np.repeat(ret.astype(np.float32), stage.team_size)
+    out["outcome"] = result.outcome
+    return out
+
+
+_ENVS: dict[int, Any] = {}
+
+
+def collect(
+    controller: str,
+    stages: list[Stage],
+    episodes: int,
+    overrides: dict[str, Any],
+    workers: int,
+    seed: int,
+    gamma: float,
+    progress: bool = True,
+) -> Demonstrations:
+    """Run ``episodes`` heuristic episodes, cycling through ``stages``, in ``workers`` processes."""
+    from tqdm import tqdm
+
+    jobs = [
+        (controller, stages[i % len(stages)], overrides, seed * 100_003 + i, gamma) for i in range(episodes)
+    ]
+    if workers > 0:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            parts = list(
+                tqdm(pool.imap(_collect_episode, jobs), total=len(jobs), desc="demos", disable=not progress)
+            )
+    else:
+        parts = [_collect_episode(j) for j in tqdm(jobs, desc="demos", disable=not progress)]
+    cat = {
+        k: np.concatenate([p[k] for p in parts]) for k in ("psto", "proprio", "critic", "action", "returns")
+    }
+    return Demonstrations(**cat, outcomes=[p["outcome"] for p in parts])
+
+
+def clone(
+    alg,
+    demos: Demonstrations,
+    epochs: int,
+    batch: int = 256,
+    lr: float = 1e-3,
+    kappa: float = 8.0,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict[str, float]:
+    """Fit rsl-rl PPO's actor (mean action) and critic (returns) to the demonstrations."""
+    from tensordict import TensorDict
+    from tqdm import tqdm
+
+    actor, critic = alg.actor, alg.critic
+    v_max = actor.distribution.action_range[1]
+    params = list(actor.parameters()) + list(critic.parameters())
+    opt = torch.optim.Adam(params, lr=lr)
+    n = len(demos)
+    gen = torch.Generator().manual_seed(seed)
+    psto = torch.from_numpy(demos.psto)
+    proprio, crit = torch.from_numpy(demos.proprio), torch.from_numpy(demos.critic)
+    target, returns = torch.from_numpy(demos.action), torch.from_numpy(demos.returns)
+    critic.update_normalization(TensorDict({"critic": crit}, batch_size=[n]))
+    stats: dict[str, float] = {}
+    for epoch in tqdm(range(epochs), desc="clone", disable=not progress):
+        perm = torch.randperm(n, generator=gen)
+        totals = np.zeros(3)
+        for start in range(0, n - batch + 1, batch):
+            idx = perm[start : start + batch]
+            obs = TensorDict(
+                {"psto": psto[idx].float(), "proprio": proprio[idx], "critic": crit[idx]},
+                batch_size=[len(idx)],
+            )
+            actor(obs, stochastic_output=True)  # updates the distribution's alpha, beta
+            alpha, beta = actor.output_distribution_params
+            mean = actor.output_mean
+            action_loss = ((mean - target[idx]) / v_max).pow(2).mean()
+            kappa_loss = (torch.log(alpha + beta) - np.log(kappa)).pow(2).mean()
+            value_loss = (critic(obs).squeeze(-1) - returns[idx]).pow(2).mean()
+            loss = action_loss + 0.1 * kappa_loss + 0.01 * value_loss
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(params, 1.0)
+            opt.step()
+            totals += (action_loss.item(), kappa_loss.item(), value_loss.item())
+        steps = max(1, n // batch)
+        stats = {
+            "epoch": epoch,
+            "action_mse": totals[0] / steps,
+            "kappa": totals[1] / steps,
+            "value": totals[2] / steps,
+        }
+    return stats
