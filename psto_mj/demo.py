@@ -24,8 +24,11 @@ DEMO = {
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m psto_mj.demo", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    parser = argparse.ArgumentParser(
+        prog="python -m psto_mj.demo",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--out", default="runs/demo", help="output directory (default: runs/demo)")
     parser.add_argument("--workers", type=int, default=2, help="processes for training and evaluation")
     args = parser.parse_args(argv)
@@ -38,15 +41,29 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.time()
     print("[demo] 1/3 training (smoke preset)", flush=True)
     train.main([*DEMO["train"], "--out", str(out / "train"), "--workers", str(args.workers)])
-    policy = str(shipped_policy_path()) if shipped_policy_path().is_file() else str(out / "train" / "policy.onnx")
+    policy = (
+        str(shipped_policy_path()) if shipped_policy_path().is_file() else str(out / "train" / "policy.onnx")
+    )
 
     print(f"[demo] 2/3 evaluating {policy} against janosov", flush=True)
-    evaluate.main(["--controller", f"{policy},janosov", "--compare", *DEMO["evaluate"],
-                   "--workers", str(args.workers), "--out", str(out / "eval")])  # fmt: skip
+    evaluate.main(
+        [
+            "--controller",
+            f"{policy},janosov",
+            "--compare",
+            *DEMO["evaluate"],
+            "--workers",
+            str(args.workers),
+            "--out",
+            str(out / "eval"),
+        ]
+    )
 
     print("[demo] 3/3 rendering", flush=True)
     for name, controller in (("janosov", "janosov"), ("psto", policy)):
-        render.main(["--controller", controller, *DEMO["render"], "--out", str(out / f"{name}.mp4"), "--quiet"])
+        render.main(
+            ["--controller", controller, *DEMO["render"], "--out", str(out / f"{name}.mp4"), "--quiet"]
+        )
     print(f"[demo] done in {time.time() - t0:.0f} s: see {out}/eval/report.md and {out}/*.mp4")
     return 0
 

@@ -352,8 +352,17 @@ def _run(
 ) -> np.ndarray:
     out = np.empty((offsets.shape[0] - 1, 2, cfg.rows, cfg.cols), np.float32)
     _encode_kernel(
-        lidar, offsets, evader, team, float(cfg.r_max), float(cfg.v_evader), float(cfg.lambda_evader),
-        float(cfg.v_teammate), float(cfg.lambda_teammate), *cfg._geometry, out,
+        lidar,
+        offsets,
+        evader,
+        team,
+        float(cfg.r_max),
+        float(cfg.v_evader),
+        float(cfg.lambda_evader),
+        float(cfg.v_teammate),
+        float(cfg.lambda_teammate),
+        *cfg._geometry,
+        out,
     )
     return out
 

@@ -4,8 +4,9 @@ Both writers lay a recording out the same way, on the timelines ``step`` (policy
 and ``time`` (seconds since the start):
 
 * ``world/arena`` (static wall circle), ``world/obstacles`` (simulation only);
-* ``world/pursuer_{i}`` and ``world/evader`` positions, ``world/trace/...`` trajectories,
-  ``world/pursuer_{i}/cloud`` each pursuer's point cloud in the world frame,
+* ``world/pursuer_{i}`` and ``world/evader`` positions, ``world/trace/...`` trajectories (last
+  :data:`TRACE_POINTS`), ``world/pursuer_{i}/cloud`` each pursuer's point cloud in the world frame
+  (thinned to :data:`CLOUD_POINTS`),
   ``world/evader_prediction`` the evader trajectory pursuer 0 encodes;
 * ``psto/pursuer_{i}/lidar`` and ``psto/pursuer_{i}/intent``: the two PSTO channels as images, higher
   elevation up (LiDAR: brighter = closer; intent: red = evader attraction, blue = teammate repulsion);
@@ -33,6 +34,10 @@ __all__ = ["EpisodeRerun", "ReplayRerun", "intent_image", "lidar_image"]
 PURSUER_RGB = ((38, 115, 242), (26, 191, 217), (115, 89, 242), (51, 153, 102))
 EVADER_RGB = (250, 140, 26)
 INTENT_SCALE = 1.0  # |intent| mapped to full colour; evader values are V_e / distance, ~0.2..2
+TRACE_POINTS = 200
+"""Trajectories show the last 200 positions (20 s): re-logging whole traces grows quadratically."""
+CLOUD_POINTS = 5000
+"""Clouds are thinned to at most this many points per frame (every k-th point), to bound file size."""
 
 
 def lidar_image(channel: np.ndarray, r_max: float) -> np.ndarray:
@@ -84,12 +89,15 @@ class _Rerun:
         self.rec.log(f"world/{name}", rr.Points3D([pos], radii=0.15, colors=[color]))
         trace = self.traces[i]
         trace.append(np.asarray(pos, np.float64).copy())
+        del trace[:-TRACE_POINTS]
         if len(trace) > 1:
             self.rec.log(f"world/trace/{name}", rr.LineStrips3D([np.array(trace)], colors=[color]))
 
     def cloud(self, i: int, points_sensor: np.ndarray, origin: np.ndarray, quat: np.ndarray) -> None:
         """Sensor-frame points of pursuer i, drawn in the world frame."""
-        world = np.asarray(points_sensor, np.float64) @ quat_to_mat(quat).T + origin
+        pts = np.asarray(points_sensor, np.float64)
+        pts = pts[:: -(-len(pts) // CLOUD_POINTS)] if len(pts) > CLOUD_POINTS else pts
+        world = pts @ quat_to_mat(quat).T + origin
         self.rec.log(f"world/{self._name(i)}/cloud", rr.Points3D(world, radii=0.03, colors=[self._color(i)]))
 
     def prediction(self, points: np.ndarray) -> None:

@@ -207,13 +207,16 @@ def main(argv: list[str] | None = None) -> int:
         rec.save(args.sim_out)
     n = config.num_pursuers
     seen = int(rec.evader_observed.any(axis=1).sum())
-    fusion = "kalman" if args.lossy_link else "ideal"
+    replay = [f"python -m psto_mj.sim2real.replay {args.out}", f"--pursuers {','.join(map(str, range(n)))}"]
+    replay += [f"--evader {n}", f"--fusion {'kalman' if args.lossy_link else 'ideal'}", "--no-boundary"]
+    replay += [f"--predictor {config.predictor}"]
+    if getattr(controller, "path", None) is not None:  # a policy file: the same policy replays exactly
+        replay += [f"--policy {controller.path}"]
     print(
         f"{args.out}: {len(rec.t)} steps ({rec.t[-1] - rec.t[0]:.1f} s), outcome {rec.result.outcome}; "
-        f"pursuers 0..{n - 1}, evader {n} (observed in {seen} steps)\n"
-        f"replay: python -m psto_mj.sim2real.replay {args.out} --pursuers {','.join(map(str, range(n)))} "
-        f"--evader {n} --fusion {fusion} --no-boundary --policy POLICY --out OUT.npz"
+        f"pursuers 0..{n - 1}, evader {n} (observed in {seen} steps)"
     )
+    print(f"replay: {' '.join(replay)} --out OUT.npz")
     return 0
 
 

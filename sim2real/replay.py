@@ -146,7 +146,7 @@ def replay_log(
     fusion: str = "kalman",
     predictor: str | None = None,
     lidar_offset: Sequence[float] = tuple(LIDAR_OFFSET.tolist()),
-    rate_hz: float = 10.0,
+    rate_hz: float | None = None,
     evader_range: float = LidarConfig.r_max,
     tracker: TrackerConfig | None = None,
     rrd: str | Path | None = None,
@@ -159,8 +159,9 @@ def replay_log(
     file, or None for :func:`load_policy`'s default. ``predictor``: ``cv`` or ``lstm``; None takes the
     one the policy was trained with when its checkpoint says, else the simulator's default
     (``TaskConfig.predictor``).
-    ``boundary=None`` injects no wall. Raises LogFormatError for unusable logs, ValueError for bad
-    arguments.
+    ``rate_hz`` defaults to the policy's rate, 1 / ``policy.psto.step_dt`` (its predictions are in policy
+    steps). ``boundary=None`` injects no wall. Raises LogFormatError for unusable logs, ValueError for
+    bad arguments.
     """
     if fusion not in FUSIONS:
         raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
@@ -169,10 +170,13 @@ def replay_log(
         policy = load_policy(policy)
     trained_with = (getattr(policy, "meta", {}).get("task") or {}).get("predictor")
     predictor = predictor or trained_with or TaskConfig.predictor
+    psto_cfg = policy.psto
+    rate_hz = 1.0 / psto_cfg.step_dt if rate_hz is None else float(rate_hz)
+    if abs(rate_hz * psto_cfg.step_dt - 1.0) > 1e-9:
+        raise ValueError(f"rate_hz={rate_hz} does not match the policy's step_dt={psto_cfg.step_dt} s")
     cfg = FrameConfig(rate_hz, tuple(float(x) for x in lidar_offset), evader_range)  # type: ignore[arg-type]
     frames = FrameStream(log, pursuers, evader, cfg, strict=strict)
     n, total = len(frames.pursuers), len(frames)
-    psto_cfg = policy.psto
     encoder = IntentEncoder(n, psto_cfg, predictor)
     link = LinkConfig(enabled=fusion == "kalman")
     estimator = SharedStateEstimator(n, link, tracker or TrackerConfig(), np.random.default_rng(0))
@@ -314,7 +318,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output .npz")
     p.add_argument("--rrd", default=None, help="also write a rerun recording")
     p.add_argument("--fusion", choices=FUSIONS, default="kalman", help="message fusion (default: kalman)")
-    p.add_argument("--predictor", choices=("cv", "lstm"), default=None, help="evader predictor")
+    p.add_argument(
+        "--predictor", choices=("cv", "lstm"), default=None,
+        help="evader predictor (default: the policy's training one, else the simulator's default)",
+    )  # fmt: skip
     p.add_argument(
         "--lidar-offset", type=_floats(3), default=tuple(LIDAR_OFFSET.tolist()),
         help="LiDAR origin in the odometry body frame, X,Y,Z m (default: 0,0,0.09)",

@@ -87,8 +87,9 @@ def test_onnx_export_matches_torch(tmp_path):
 
 
 def run_cli(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "psto_mj.train", *args], capture_output=True, text=True,
-                          timeout=timeout)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "psto_mj.train", *args], capture_output=True, text=True, timeout=timeout
+    )
 
 
 def test_smoke_run_writes_everything_and_resumes(tmp_path):
@@ -136,8 +137,8 @@ def test_bad_inputs_get_clear_errors(tmp_path):
         actor = LearnedPolicy.untrained(0).actor
     state = actor.state_dict()
     state["mlp.0.weight"] = torch.zeros(64, state["mlp.0.weight"].shape[1])
-    fake = {"format": "psto_mj.checkpoint", "actor_cfg": {"hidden_dims": [256, 128]}, "actor_state_dict": state,
-            "psto": {}, "max_speed": 0.8}  # fmt: skip
+    fake = {"format": "psto_mj.checkpoint", "actor_cfg": {"hidden_dims": [256, 128]}, "psto": {}}
+    fake.update(actor_state_dict=state, max_speed=0.8)
     torch.save(fake, tmp_path / "other.pt")
     with pytest.raises(PolicyLoadError, match="another architecture"):
         LearnedPolicy(tmp_path / "other.pt")

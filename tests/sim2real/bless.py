@@ -6,8 +6,9 @@
 
 A golden ``data/<case>.golden.npz`` holds what ``python -m psto_mj.sim2real.replay`` produced for the
 case's log and flags (:data:`CASES`) with the fixed policy ``data/policy_seed0.onnx`` and the ``cv``
-evader predictor: ``t``, ``psto``, ``proprio``, ``action``, ``valid``, ``evader_observed``. Re-bless after a deliberate change to the
-encoder, the filters, the alignment or the policy path, and say why in the commit.
+evader predictor: ``t``, ``psto``, ``proprio``, ``action``, ``valid``, ``evader_observed``. Re-bless
+after a deliberate change to the encoder, the filters, the alignment or the policy path, and say why
+in the commit.
 """
 
 from __future__ import annotations

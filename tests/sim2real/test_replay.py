@@ -15,6 +15,7 @@ import scenes
 
 from psto_mj.psto import PSTOConfig, project
 from psto_mj.sim2real.replay import load_policy, main, replay_log
+from psto_mj.tasks.config import TaskConfig
 from psto_mj.tasks.lidar import LIDAR_OFFSET
 
 CFG = PSTOConfig()
@@ -127,8 +128,10 @@ def test_lstm_predictor_and_default_policy(monkeypatch):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        cv = replay_log(scenes.DATA / "delays", [0, 1], 2, scenes.POLICY, boundary=None)
+        cv = replay_log(scenes.DATA / "delays", [0, 1], 2, scenes.POLICY, boundary=None, predictor="cv")
         lstm = replay_log(scenes.DATA / "delays", [0, 1], 2, scenes.POLICY, boundary=None, predictor="lstm")
+        default = replay_log(scenes.DATA / "static", [0, 1], 2, scenes.POLICY, boundary=None)
+    assert default.info["predictor"] == TaskConfig().predictor  # the simulator's, like the policy's training
     assert lstm.info["predictor"] == "lstm" and np.isfinite(lstm.psto).all()
     assert not np.array_equal(cv.psto[:, :, 1], lstm.psto[:, :, 1])
     np.testing.assert_array_equal(cv.psto[:, :, 0], lstm.psto[:, :, 0])
@@ -223,3 +226,15 @@ def test_cli_subprocess_has_no_traceback(tmp_path):
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines()[-1].startswith("error: ")
+
+
+def test_bless_names_what_changed():
+    gold = bless.load(bless.golden_path("drops"))
+    assert bless.differences(gold, gold) == []
+    new = {k: v.copy() for k, v in gold.items()}
+    new["psto"][5:7, 0, 1, 2, 3] += 0.5
+    new["valid"][3, 1] = False
+    lines = bless.differences(new, gold)
+    assert len(lines) == 2
+    assert lines[0].startswith("psto: max |diff| 0.5 in 2 entries of 2 frames (5..6)")
+    assert lines[1].startswith("valid: 1 entries flipped")

@@ -19,7 +19,7 @@ from psto_mj.viz import EpisodeRerun
 STEPS = 25
 
 
-def record(tmp_path, name: str, **overrides) -> tuple[Recording, object]:
+def record(tmp_path, name: str, start_time: float = 0.0, **overrides) -> tuple[Recording, object]:
     """An ideal-link episode driven by the fixed test policy, with a rerun recording alongside."""
     env = make_env(2, 3, 1.2, seed=3, **{"link.enabled": False, "episode_steps": STEPS, **overrides})
     viz = EpisodeRerun(tmp_path / f"{name}.rrd", env.task)
@@ -29,6 +29,7 @@ def record(tmp_path, name: str, **overrides) -> tuple[Recording, object]:
             LearnedPolicy(scenes.POLICY),
             tmp_path / name,
             seed=3,
+            start_time=start_time,
             callback=lambda e, ts, a: viz.log_step(e.task, ts, a),
         )
     finally:
@@ -44,7 +45,7 @@ def noisy(tmp_path_factory):
 def assert_same(replayed, rec: Recording) -> None:
     t = len(rec.t)
     assert len(replayed) == t and replayed.valid.all()
-    np.testing.assert_allclose(replayed.t, rec.t, atol=1e-9)
+    np.testing.assert_allclose(replayed.t - rec.t[0], rec.t - rec.t[0], atol=1e-6)
     # LiDAR values differ only by the float32 rounding of adding and removing the LiDAR offset.
     np.testing.assert_allclose(replayed.psto[:, :, 0], rec.psto[:, :, 0], atol=1e-5, rtol=0)
     np.testing.assert_array_equal(replayed.psto[:, :, 1], rec.psto[:, :, 1])
@@ -61,8 +62,11 @@ def test_round_trip_with_lidar_noise(noisy):
 
 
 def test_round_trip_with_the_injected_wall(tmp_path):
-    """Without LiDAR noise, the injected wall coincides with the simulated one: same PSTO again."""
-    rec, log = record(tmp_path, "exact", **{"lidar.noise": False})
+    """Without LiDAR noise, the injected wall coincides with the simulated one: same PSTO again.
+
+    Epoch stamps, which float seconds cannot hold to the nanosecond, still align onto the sim's clock.
+    """
+    rec, log = record(tmp_path, "exact", start_time=1_700_000_000.0, **{"lidar.noise": False})
     replayed = replay_log(log, [0, 1], 2, scenes.POLICY, boundary=Boundary(), fusion="ideal")
     assert_same(replayed, rec)
 

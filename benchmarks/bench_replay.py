@@ -1,0 +1,116 @@
+"""Log replay speed: frames per second for 20,000-point clouds and 2 pursuers, against real time (10 Hz).
+
+    python benchmarks/bench_replay.py [--points 20000] [--frames 100] [--odom-hz 100] [--cpu 0]
+
+Writes a synthetic flight log first (chunked zstd MCAP as the recorder writes it: per pursuer a
+Mid-360-like body-frame cloud per frame with x y z intensity tag line, odometry of both pursuers and
+the evader at ``--odom-hz``), then times, in the same run:
+
+* ``index``: opening the log and building the frame index (odometry arrays, cloud stamps);
+* ``frames``: streaming the aligned frames alone (MCAP decompression + PointCloud2 decoding);
+* ``replay``: the whole ``replay_log`` (frames + Kalman fusion + injected wall + PSTO + policy),
+  with the policy the replay would use by default (shipped, else the untrained actor).
+
+Real time is the policy rate: 10 frames per second. The machine is shared, so the row also gives the
+replay's speed as a multiple of real time measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+
+def _parse() -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--points", type=int, default=20_000, help="points per cloud")
+    p.add_argument("--frames", type=int, default=100, help="policy frames (10 Hz) in the log")
+    p.add_argument("--odom-hz", type=float, default=100.0, help="odometry rate of every drone")
+    p.add_argument("--cpu", type=int, default=None, help="core to pin the process to")
+    p.add_argument("--seed", type=int, default=0)
+    return p.parse_args()
+
+
+def _cloud(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Body-frame points, ranges 0.3-12 m, elevations -7..52 deg (a Mid-360's field of view)."""
+    r = rng.uniform(0.3, 12.0, n)
+    az = rng.uniform(-np.pi, np.pi, n)
+    el = np.radians(rng.uniform(-7.0, 52.0, n))
+    return np.stack([r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)], 1)
+
+
+def write_log(path: Path, args: argparse.Namespace) -> None:
+    from psto_mj.geometry import yaw_quat
+    from psto_mj.sim2real.logio import LogWriter
+    from psto_mj.sim2real.recorder import cloud_fields
+
+    rng = np.random.default_rng(args.seed)
+    t0, odt = 1_700_000_000.0, 1.0 / args.odom_hz
+    with LogWriter(path) as w:
+        for k in range(int(round(args.frames * 0.1 * args.odom_hz)) + 1):
+            t = k * odt
+            for d in (0, 1, 2):
+                a = 0.2 * t + 2.1 * d
+                p = np.array([3 * np.cos(a), 3 * np.sin(a), 1.0])
+                v = np.array([-0.6 * np.sin(a), 0.6 * np.cos(a), 0.0])
+                w.write_odometry(d, t0 + t, p, yaw_quat(a), v, log_time=t0 + t + 0.05)
+            if k % max(1, int(round(0.1 * args.odom_hz))) == 0:
+                for d in (0, 1):
+                    pts = _cloud(rng, args.points).astype(np.float32)
+                    w.write_cloud(d, t0 + t, pts, log_time=t0 + t + 0.02, extra_fields=cloud_fields(pts))
+
+
+def main() -> None:
+    args = _parse()
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    if args.cpu is not None:
+        os.sched_setaffinity(0, {args.cpu})
+    import torch
+
+    torch.set_num_threads(1)  # one core, like the onboard budget
+    from psto_mj.sim2real.frames import FrameStream
+    from psto_mj.sim2real.logio import open_log
+    from psto_mj.sim2real.replay import load_policy, replay_log
+
+    with tempfile.TemporaryDirectory() as tmp:
+        log_path = Path(tmp) / "bench"
+        t = time.perf_counter()
+        write_log(log_path, args)
+        size = sum(f.stat().st_size for f in log_path.iterdir()) / 1e6
+        took = time.perf_counter() - t
+        print(
+            f"log: {args.frames} frames, {args.points} points/cloud, {size:.1f} MB (written in {took:.1f} s)"
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the untrained actor's warning
+            policy = load_policy()
+            replay_log(log_path, [0, 1], 2, policy)  # warm-up: numba caches, ONNX/torch first calls
+            t = time.perf_counter()
+            frames = FrameStream(open_log(log_path), [0, 1], 2)
+            t_index = time.perf_counter() - t
+            t = time.perf_counter()
+            count = sum(1 for _ in frames)
+            t_frames = time.perf_counter() - t
+            t = time.perf_counter()
+            result = replay_log(log_path, [0, 1], 2, policy)
+            t_replay = time.perf_counter() - t
+    assert len(result) == count
+    fps = count / t_replay
+    print(f"index {t_index:.2f} s, frames {count / t_frames:.1f} frames/s, replay {fps:.1f} frames/s")
+    header = ["points", "pursuers", "frames", "index (s)", "frames only (frames/s)", "replay (frames/s)"]
+    header += ["ms/frame", "x real time (10 Hz)"]
+    row = [str(args.points), "2", str(count), f"{t_index:.2f}", f"{count / t_frames:.1f}", f"{fps:.1f}"]
+    row += [f"{1e3 * t_replay / count:.1f}", f"{fps / 10.0:.1f}"]
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    print("| " + " | ".join(row) + " |")
+
+
+if __name__ == "__main__":
+    main()
