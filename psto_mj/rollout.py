@@ -56,14 +56,12 @@ def run_episode(
     if callback is not None:
         callback(env, ts, None)
     total = 0.0
-    terms: dict[str, float] = {}
     while not ts.last():
         action = controller.act(ts.observation)
         ts = env.step(action)
         total += float(ts.reward or 0.0)
-        for k, v in env.task.reward_terms.items():
-            terms[k] = terms.get(k, 0.0) + v
         if callback is not None:
             callback(env, ts, action)
     task = env.task
+    terms = {k.removeprefix("reward/"): v for k, v in task.episode_terms.items()}
     return EpisodeResult(task.outcome, task.step_count, total, seed, list(task.collided_with), terms)

@@ -77,18 +77,18 @@ class TrainConfig:
     learner_threads: int = 2
     actor: dict = field(default_factory=lambda: json.loads(json.dumps(DEFAULT_ACTOR_CFG)))
     critic_hidden: tuple[int, ...] = (256, 256)
-    advance_at: float = 0.8
+    advance_at: float = 0.75
     window: int = 200
     min_episodes: int = 200
     stages: tuple[dict, ...] = tuple(dataclasses.asdict(s) for s in DEFAULT_STAGES)
     task: dict = field(default_factory=lambda: {"randomization": {"enabled": True}})
     """TaskConfig overrides for training (domain randomisation on)."""
-    bc_controller: str = "janosov"
+    bc_controller: str = "angelani"
     """Heuristic cloned into the actor before PPO (see psto_mj.pretrain); "" to start from scratch."""
     bc_episodes: int = 300
     """Demonstration episodes for the warm start (0: no warm start)."""
     bc_epochs: int = 8
-    bc_stages: int = 4
+    bc_stages: int = 5
     """The demonstrations cycle through the first ``bc_stages`` curriculum stages."""
 
     def __post_init__(self) -> None:

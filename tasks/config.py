@@ -86,9 +86,10 @@ class ArenaConfig:
 class RewardConfig:
     """Weights and parameters of the paper's reward (Sec. III-C-3); every term is configurable."""
 
-    w_pursuit: float = 0.2
+    w_pursuit: float = 0.05
     """Weight of r_purs = mean + min closing speed, (m/s). Its sum over an episode telescopes to
-    the distance closed, so it guides without paying for stalling."""
+    the distance closed. Kept small: against a faster evader, chasing makes it flee (negative
+    closing speed) while hovering lets it wander, so a large weight pays for not engaging."""
     w_coord: float = 0.02
     """Weight of r_coord = exp(-(d_mean - d_des)^2 / 2 sigma^2), in [0, 1]."""
     w_form: float = 0.02
@@ -104,7 +105,7 @@ class RewardConfig:
     """Bandwidth of the coordination Gaussian, m."""
     d_safety: float = 1.0
     """Range under which the safety barrier is active, m."""
-    capture: float = 20.0
+    capture: float = 30.0
     """Sparse reward on capture."""
     collision: float = -20.0
     """Sparse reward on a pursuer collision."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -17,10 +18,15 @@ REPO = Path(__file__).resolve().parents[1]
 def installed(tmp_path_factory) -> Path:
     """``pip install --no-deps --target`` of a wheel built from the repository."""
     root = tmp_path_factory.mktemp("pkg")
-    wheels, target = root / "wheels", root / "site"
+    wheels, target, src = root / "wheels", root / "site", root / "src"
+    # Build from a copy: setuptools writes build/ and *.egg-info next to the sources.
+    skip = shutil.ignore_patterns(
+        ".git", ".venv", "runs", "build", "*.egg-info", "__pycache__", "results", "tests"
+    )
+    shutil.copytree(REPO, src, ignore=skip)
     pip = [sys.executable, "-m", "pip", "-q", "--disable-pip-version-check"]
     subprocess.run(
-        [*pip, "wheel", "--no-deps", "--no-build-isolation", "-w", str(wheels), str(REPO)],
+        [*pip, "wheel", "--no-deps", "--no-build-isolation", "-w", str(wheels), str(src)],
         check=True,
         cwd=root,
         capture_output=True,
