@@ -123,7 +123,9 @@ class LearnedPolicy(Controller):
         self.psto = PSTOConfig(**data["psto"])
         self.max_speed = float(data["max_speed"])
         self.actor_cfg = data["actor_cfg"]
-        self.meta = {k: data.get(k) for k in ("iteration", "stage", "task", "samples") if k in data}
+        self.meta = {
+            k: data.get(k) for k in ("iteration", "stage", "task", "samples", "wall_time") if k in data
+        }
         try:
             actor = build_actor(self.actor_cfg, self.psto, self.max_speed)
             actor.load_state_dict(data["actor_state_dict"])
@@ -183,6 +185,28 @@ class LearnedPolicy(Controller):
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return self.act_arrays(obs["psto"], obs["proprio"])
 
+    def save(self, path: str | Path) -> Path:
+        """Write the actor alone (weights, architecture, encoder configuration, provenance): the
+        small file that ships as ``psto_mj/data/psto_policy.pt``."""
+        import dataclasses
+
+        if self._session is not None:
+            raise ValueError("this policy was loaded from ONNX; save the checkpoint it came from")
+        payload = {
+            "format": CHECKPOINT_FORMAT,
+            "actor_cfg": self.actor_cfg,
+            "actor_state_dict": self.actor.state_dict(),
+            "psto": dataclasses.asdict(self.psto),
+            "max_speed": self.max_speed,
+            **{k: v for k, v in self.meta.items() if k in ("iteration", "stage", "samples", "task")},
+        }
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        torch.save(payload, tmp)
+        tmp.replace(path)
+        return path
+
     def export_onnx(self, path: str | Path) -> Path:
         """Write this actor as ONNX (inputs ``obs`` = proprio (N, 12), ``psto``; output ``actions``)
         with the encoder configuration in its metadata."""
@@ -221,3 +245,29 @@ class LearnedPolicy(Controller):
         onnx.save(model, str(tmp))
         tmp.replace(path)
         return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m psto_mj.policies.learned CHECKPOINT OUT.pt|OUT.onnx``: slim or export a policy."""
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m psto_mj.policies.learned",
+        description="Write the actor of a training checkpoint as a small .pt policy or an .onnx export.",
+    )
+    parser.add_argument(
+        "checkpoint", help="a checkpoint written by python -m psto_mj.train (or a slim policy)"
+    )
+    parser.add_argument("out", help="OUT.pt (actor only) or OUT.onnx")
+    args = parser.parse_args(argv)
+    try:
+        policy = LearnedPolicy(args.checkpoint)
+    except (FileNotFoundError, PolicyLoadError) as err:
+        parser.error(str(err))
+    out = policy.export_onnx(args.out) if args.out.endswith(".onnx") else policy.save(args.out)
+    print(f"{out} ({out.stat().st_size / 1e6:.2f} MB)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

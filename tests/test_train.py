@@ -175,3 +175,16 @@ def test_team_size_change_rebuilds_worlds_with_the_same_rows():
         assert obs["psto"].shape[0] == 6 and obs["critic"][:, :4].sum(0).tolist() == [2, 2, 2, 0]
     finally:
         env.close()
+
+
+def test_slim_policy_file_round_trips(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        policy = LearnedPolicy.untrained(4)
+    path = policy.save(tmp_path / "slim.pt")
+    again = LearnedPolicy(path)
+    rng = np.random.default_rng(1)
+    psto = rng.uniform(0, 5, (3, 2, 6, 120)).astype(np.float32)
+    proprio = rng.normal(size=(3, 12)).astype(np.float32)
+    np.testing.assert_array_equal(policy.act_arrays(psto, proprio), again.act_arrays(psto, proprio))
+    assert path.stat().st_size < 2e6
