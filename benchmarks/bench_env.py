@@ -1,6 +1,6 @@
 """Environment control steps per second against the physical floor measured in the same run.
 
-``python benchmarks/bench_env.py [--pursuers 4] [--obstacles 9] [--steps 600]``
+``python benchmarks/bench_env.py [--pursuers 4] [--obstacles 9] [--steps 1200] [--rounds 12]``
 
 Two configurations of the composer pursuit task (4 pursuers + evader, 9 obstacles):
 
@@ -11,7 +11,9 @@ Two configurations of the composer pursuit task (4 pursuers + evader, 9 obstacle
   ray casts (``mj_multiRay`` of every pursuer's pattern against all geoms, the wall included).
   Target (issue 3): at most 1.5x.
 
-The process pins itself to one core, so the figures are single-core.
+The process pins itself to one core, so the figures are single-core. Environment and floor are
+timed in alternating blocks; the table gives medians over blocks (the ratio is the median of the
+per-block ratios).
 """
 
 from __future__ import annotations
@@ -27,10 +29,9 @@ from psto_mj.tasks import make_env
 from psto_mj.tasks.lidar import LIDAR_OFFSET
 
 
-def _time_env(env, steps: int) -> float:
+def _time_env(env, steps: int, rng: np.random.Generator) -> float:
+    """Seconds per control step of ``env.step`` with a random-walk command (resets untimed)."""
     n = env.task.num_pursuers
-    rng = np.random.default_rng(0)
-    env.reset()
     action = np.zeros((n, 2))
     elapsed, done = 0.0, 0
     while done < steps:
@@ -86,7 +87,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=fmt)
     parser.add_argument("--pursuers", type=int, default=4)
     parser.add_argument("--obstacles", type=int, default=9)
-    parser.add_argument("--steps", type=int, default=600, help="timed control steps per configuration")
+    parser.add_argument("--steps", type=int, default=1200, help="timed control steps per configuration")
+    parser.add_argument("--rounds", type=int, default=12, help="interleaved env / floor blocks")
     parser.add_argument("--cpu", type=int, default=0, help="core to pin to")
     args = parser.parse_args()
     os.sched_setaffinity(0, {args.cpu})
@@ -94,22 +96,31 @@ def main() -> None:
     rows = []
     for name, overrides in (("flight", {"perception": False}), ("full", {})):
         env = make_env(args.pursuers, args.obstacles, 1.2, seed=0, **overrides)
-        _time_env(env, 50)  # warm-up: numba caches, first compile
-        per_step = _time_env(env, args.steps)
-        floor = _physics_floor(env, args.steps)
-        if name == "full":
-            floor += _ray_floor(env, args.steps)
-        rows.append((name, per_step, floor))
+        rng = np.random.default_rng(0)
+        env.reset()
+        _time_env(env, 50, rng)  # warm-up: numba caches, first compile
+        # Interleaved blocks: the machine is shared, and a slow spell then lands on both the
+        # environment and its floor instead of skewing the ratio.
+        block = max(args.steps // args.rounds, 1)
+        per_step, floor = [], []
+        for _ in range(args.rounds):
+            per_step.append(_time_env(env, block, rng))
+            f = _physics_floor(env, block)
+            if name == "full":
+                f += _ray_floor(env, block)
+            floor.append(f)
+        ratios = np.array(per_step) / np.array(floor)
+        rows.append((name, float(np.median(per_step)), float(np.median(floor)), float(np.median(ratios))))
         env.close()
 
     print(f"{args.pursuers} pursuers + evader, {args.obstacles} obstacles, one core")
     print("| configuration | env step (us) | steps/s | floor (us) | ratio | target |")
     print("|---|---|---|---|---|---|")
-    for name, per_step, floor in rows:
+    for name, per_step, floor, ratio in rows:
         label = "physics (substeps x mj_step)" if name == "flight" else "physics + bare ray casts"
         print(
             f"| {name} (floor: {label}) | {per_step * 1e6:.0f} | {1 / per_step:.0f} | {floor * 1e6:.0f} | "
-            f"{per_step / floor:.2f} | <= 1.5 |"
+            f"{ratio:.2f} | <= 1.5 |"
         )
 
 

@@ -30,6 +30,9 @@ class IntentEncoder:
         self.n = num_pursuers
         self.cfg = psto
         self.predictor = make_predictor(predictor, psto.horizon, psto.step_dt)
+        self._others = np.array(
+            [[j for j in range(num_pursuers) if j != i] for i in range(num_pursuers)], dtype=np.int64
+        ).reshape(num_pursuers, max(num_pursuers - 1, 0))
         self.reset()
 
     def reset(self) -> None:
@@ -57,17 +60,16 @@ class IntentEncoder:
         self._prev_pred = future
         evader_world = np.concatenate([p_eff[:, None], future], axis=1)
 
-        mates = np.full((n, max(n - 1, 0), cfg.horizon + 1, 3), np.nan)
-        for i in range(n):
-            others = [j for j in range(n) if j != i]
-            if others:
-                traj = extrapolate_constant_velocity(
-                    est.teammates[i, others, :3], est.teammates[i, others, 3:6], cfg.horizon, cfg.step_dt
-                )
-                traj[~est.teammates_valid[i, others]] = np.nan
-                mates[i] = traj
-        evader_body = world_to_body(evader_world, pos, quat)
-        mates_body = world_to_body(mates.reshape(n, -1, 3), pos, quat).reshape(mates.shape)
+        # Teammates (eq. 9) and the evader go to the body frame in one call; each agent's
+        # teammates are everyone else, gathered with a precomputed index.
+        k1 = cfg.horizon + 1
+        others = self._others
+        team = est.teammates[np.arange(n)[:, None], others]
+        mates = extrapolate_constant_velocity(team[..., :3], team[..., 3:6], cfg.horizon, cfg.step_dt)
+        mates[~est.teammates_valid[np.arange(n)[:, None], others]] = np.nan
+        world = np.concatenate([evader_world, mates.reshape(n, others.shape[1] * k1, 3)], axis=1)
+        body = world_to_body(world, pos, quat)
+        evader_body, mates_body = body[:, :k1], body[:, k1:].reshape(mates.shape)
         return encode_batch(clouds, evader_body, mates_body, cfg), evader_world
 
 

@@ -101,13 +101,19 @@ class Perception:
     def _ground_truth(self, pos: np.ndarray, vel: np.ndarray) -> dict[str, object]:
         """Perception switched off: exact states, empty clouds, a zero PSTO."""
         n, p = self.n, self.config.psto
-        own = np.hstack([pos[:n], vel[:n]]).astype(np.float32)
-        evader = np.hstack([pos[n], vel[n], [1.0]]).astype(np.float32)
+        # Filled in place rather than stacked: this path is the physics benchmark's, where every
+        # microsecond of Python shows (BENCHMARKS.md).
+        team = np.empty((n, n, 6), np.float32)
+        team[:, :, :3] = pos[:n]
+        team[:, :, 3:] = vel[:n]
+        evader = np.ones((n, 7), np.float32)
+        evader[:, :3] = pos[n]
+        evader[:, 3:6] = vel[n]
         return {
             "psto": np.zeros((n, 2, p.rows, p.cols), np.float32),
             "min_range": np.full(n, np.inf),
-            "teammate_est": np.repeat(own[None], n, axis=0),
-            "evader_est": np.repeat(evader[None], n, axis=0),
+            "teammate_est": team,
+            "evader_est": evader,
             "evader_observed": np.ones(n, dtype=bool),
             "clouds": [np.zeros((0, 3), np.float32) for _ in range(n)],
             "evader_prediction": np.full((n, p.horizon + 1, 3), np.nan),

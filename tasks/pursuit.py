@@ -41,6 +41,40 @@ DIVERGENCE_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQVEL),
     int(mujoco.mjtWarning.mjWARN_BADQPOS),
 )
+_DIVERGENCE_IDX = np.array(DIVERGENCE_WARNINGS)
+_OUTCOME_CODES = ("running", "error", "collision", "capture", "escape")
+
+
+@numba.njit(cache=True)
+def _outcome_kernel(pos, n, qpos, qvel, warnings, warnings0, collided, capture_radius, arena_radius) -> int:
+    """Terminal events in priority order (index into ``_OUTCOME_CODES``): a diverged or non-finite
+    state, a pursuer collision, a capture, the evader outside the arena; 0 while none."""
+    count = 0
+    for w in _DIVERGENCE_IDX:
+        count += warnings[w]
+    if count > warnings0:
+        return 1
+    for x in qpos:
+        if not math.isfinite(x):
+            return 1
+    for x in qvel:
+        if not math.isfinite(x):
+            return 1
+    for i in range(n):
+        if collided[i]:
+            return 2
+    r2 = capture_radius * capture_radius
+    for i in range(n):
+        d2 = 0.0
+        for k in range(3):
+            d2 += (pos[i, k] - pos[n, k]) ** 2
+        if d2 < r2:
+            return 3
+    if pos[n, 0] ** 2 + pos[n, 1] ** 2 > arena_radius * arena_radius:
+        return 4
+    return 0
+
+
 PURSUER_COLORS = ((0.15, 0.45, 0.95, 1), (0.1, 0.75, 0.85, 1), (0.45, 0.35, 0.95, 1), (0.2, 0.6, 0.4, 1))
 EVADER_COLOR = (0.98, 0.55, 0.1, 1)
 GLOBAL_STATE_DIM = 4 + 4 + 4 + 5 * (MAX_PURSUERS - 1) + 3 * MAX_OBSTACLES + 5
@@ -243,6 +277,7 @@ class PursuitTask(composer.Task):
         self.reward_terms = {}
         self.episode_terms = {f"reward/{k}": 0.0 for k in TERMS}
         self._warnings0 = self._warning_count(data)
+        self._warning_numbers = data.warning.number  # a live view of mjData.warning[:].number
         self._snapshot_valid = False
         self._in_episode = True
         self._perception.reset(rng)
@@ -297,7 +332,7 @@ class PursuitTask(composer.Task):
     @staticmethod
     def _warning_count(data: mujoco.MjData) -> int:
         """Divergence warnings so far (bad qacc / qvel / qpos); MuJoCo resets a diverged state itself."""
-        return int(data.warning.number[list(DIVERGENCE_WARNINGS)].sum())
+        return int(data.warning.number[_DIVERGENCE_IDX].sum())
 
     def _read_state(self) -> dict[str, np.ndarray]:
         qpos = self._qpos_view[self._qpos_idx]
@@ -325,22 +360,21 @@ class PursuitTask(composer.Task):
                 self.collided_with.append(f"pursuer_{me}: {hits.get(me, 'contact')}")
 
     def _judge_outcome(self) -> str:
-        cfg = self.config
-        s = self._state
-        n = self.num_pursuers
-        if self._warning_count(self._data) > self._warnings0 or not (
-            np.isfinite(self._qpos_view).all() and np.isfinite(self._qvel_view).all()
-        ):
-            return "error"
-        if self._collided.any():
-            return "collision"
-        if np.min(np.linalg.norm(s["pos"][:n] - s["pos"][n], axis=-1)) < cfg.capture_radius:
-            return "capture"
-        if np.linalg.norm(s["pos"][n, :2]) > cfg.arena.radius:
-            return "escape"
-        if self.step_count >= cfg.episode_steps:
+        cfg, n = self.config, self.num_pursuers
+        code = _outcome_kernel(
+            self._state["pos"],
+            n,
+            self._qpos_view,
+            self._qvel_view,
+            self._warning_numbers,
+            self._warnings0,
+            self._collided,
+            cfg.capture_radius,
+            cfg.arena.radius,
+        )
+        if code == 0 and self.step_count >= cfg.episode_steps:
             return "timeout"
-        return "running"
+        return _OUTCOME_CODES[code]
 
     def _update_snapshot(self) -> None:
         """Compute everything the observables and the reward need, once per control step."""

@@ -1,0 +1,187 @@
+"""Heuristic pursuers on hand-built observations: the BASELINES.md formulas, checked by hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from psto_mj.geometry import yaw_quat
+from psto_mj.policies import make_controller
+from psto_mj.policies.base import lidar_obstacles
+from psto_mj.policies.heuristics import (
+    AngelaniPursuer,
+    APFPursuer,
+    HoverController,
+    JanosovParams,
+    JanosovPursuer,
+)
+from psto_mj.psto import DEFAULT_CONFIG, encode
+from psto_mj.tasks import make_env
+from psto_mj.tasks.config import TaskConfig
+
+V_MAX = 0.8
+
+
+def observation(
+    pursuers: list[tuple[float, float]],
+    evader: tuple[float, float] | None,
+    *,
+    yaws: list[float] | None = None,
+    vels: list[tuple[float, float]] | None = None,
+    evader_vel: tuple[float, float] = (0.0, 0.0),
+    lidar: list[np.ndarray] | None = None,
+) -> dict[str, np.ndarray]:
+    """An observation dict as the task builds it: exact estimates, optional body-frame LiDAR points."""
+    n = len(pursuers)
+    yaws = yaws or [0.0] * n
+    vels = vels or [(0.0, 0.0)] * n
+    own = np.array([[x, y, 1.0, vx, vy, 0.0] for (x, y), (vx, vy) in zip(pursuers, vels)])
+    ev = np.full((n, 7), np.nan)
+    if evader is not None:
+        ev[:] = [evader[0], evader[1], 1.0, evader_vel[0], evader_vel[1], 0.0, 1.0]
+    proprio = np.zeros((n, 12))
+    proprio[:, :4] = yaw_quat(np.array(yaws))
+    psto = np.zeros((n, 2, DEFAULT_CONFIG.rows, DEFAULT_CONFIG.cols), np.float32)
+    for i, pts in enumerate(lidar or []):
+        psto[i] = encode(pts, None, None)
+    return {
+        "teammate_est": np.repeat(own[None], n, axis=0),
+        "evader_est": ev,
+        "proprio": proprio,
+        "psto": psto,
+    }
+
+
+def controller(cls, n: int = 1, **kwargs):
+    c = cls(**kwargs)
+    c.reset(TaskConfig(num_pursuers=n, num_obstacles=0, evader_speed=1.0))
+    return c
+
+
+def box_face(x: float, half_width: float = 0.2, z: float = -0.02) -> np.ndarray:
+    """Points of a flat face at body-frame x, spanning |y| <= half_width, at height z (row 1)."""
+    y = np.linspace(-half_width, half_width, 41)
+    return np.stack([np.full_like(y, x), y, np.full_like(y, z)], axis=-1)
+
+
+def test_lidar_obstacles_finds_a_box_and_drops_wall_and_drones():
+    wall = np.array([[8.9 * math.cos(a), 8.9 * math.sin(a), -0.1] for a in np.linspace(0.5, 2.5, 50)])
+    mate = box_face(-2.0, half_width=0.1)  # a teammate 2 m behind
+    channel = encode(np.vstack([box_face(3.0), wall, mate]), None, None)[0]
+    pts = lidar_obstacles(channel, DEFAULT_CONFIG, np.zeros(2), 0.0, np.array([[-2.0, 0.0]]), 9.0)
+    assert pts.shape == (1, 2)
+    # The nearest return of the face is its centre, 3.0001 m away (2 cm below the LiDAR), placed
+    # at the centre of its 3-degree column: azimuth 0 is a column edge, so 1.5 degrees off.
+    r = math.hypot(3.0, 0.02)
+    np.testing.assert_allclose(np.abs(pts[0]), r * np.array([math.cos(0.0262), math.sin(0.0262)]), atol=2e-3)
+
+
+def test_lidar_obstacles_follow_the_heading():
+    channel = encode(box_face(3.0), None, None)[0]
+    pts = lidar_obstacles(channel, DEFAULT_CONFIG, np.array([1.0, 1.0]), math.pi / 2, np.zeros((0, 2)), 9.0)
+    np.testing.assert_allclose(pts[0], [1.0, 4.0], atol=0.1)  # 3 m ahead of a drone facing +y
+
+
+@pytest.mark.parametrize("yaw, expected", [(0.0, (V_MAX, 0.0)), (math.pi / 2, (0.0, -V_MAX))])
+def test_apf_flies_straight_at_the_evader_in_the_heading_frame(yaw, expected):
+    c = controller(APFPursuer)
+    cmd = c.act(observation([(0.0, 0.0)], (5.0, 0.0), yaws=[yaw]))
+    np.testing.assert_allclose(cmd[0], expected, atol=1e-9)
+
+
+def test_apf_slides_past_an_obstacle_that_cancels_the_attraction():
+    c = controller(APFPursuer)
+    # A face 0.5 m ahead (0.18 m clearance past the rotor tips): repulsion beats attraction.
+    cmd = c.act(observation([(0.0, 0.0)], (5.0, 0.0), lidar=[box_face(0.5)]))[0]
+    assert np.linalg.norm(cmd) == pytest.approx(V_MAX)
+    # Along the face: perpendicular to the repulsion from the face's nearest LiDAR point, which
+    # sits at a column centre 1.5 degrees off the x axis, so at most that much towards the face.
+    assert cmd[0] <= V_MAX * math.sin(math.radians(1.5)) + 1e-9
+    assert abs(cmd[1]) > 0.99 * V_MAX
+
+
+def test_janosov_aims_at_the_predicted_interception_point():
+    c = controller(JanosovPursuer, params=JanosovParams(c_v=0.0))
+    # tau = d / v_p = 4 / 0.8 = 5 s (= tau_max): x_hat = e + u(v_e) v_p tau = (4, 4).
+    cmd = c.act(observation([(0.0, 0.0)], (4.0, 0.0), evader_vel=(0.0, 1.0)))[0]
+    np.testing.assert_allclose(cmd, V_MAX * np.array([1.0, 1.0]) / math.sqrt(2), atol=1e-9)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_janosov_friction_sign_damps_or_amplifies_relative_velocity(sign):
+    """Damping (+1, the default) turns the chaser against its own sideways drift; the public
+    code's sign (-1) turns it further into the drift."""
+    c = controller(JanosovPursuer, params=JanosovParams(c_v=2.0, damping_sign=sign))
+    cmd = c.act(observation([(0.0, 0.0)], (2.0, 0.0), vels=[(0.0, 0.8)]))[0]
+    # friction = sign (v_e - v_i) / d^2 = sign (0, -0.2); direction = u((1, 0) + 2 friction).
+    np.testing.assert_allclose(cmd, V_MAX * np.array([1.0, -0.4 * sign]) / math.hypot(1.0, 0.4), atol=1e-9)
+
+
+def test_janosov_wall_ramp_pulls_inwards_near_the_boundary():
+    c = controller(JanosovPursuer, params=JanosovParams(c_v=0.0))
+    far = c.act(observation([(0.0, 0.0)], (0.0, 5.0)))[0]
+    near_wall = c.act(observation([(8.8, 0.0)], (8.8, 5.0)))[0]
+    assert far[0] == pytest.approx(0.0, abs=1e-9)
+    assert near_wall[0] < -0.3 * V_MAX  # the ramp is at full strength 8.7 m out
+
+
+def test_angelani_spreads_two_pursuers_symmetrically():
+    c = controller(AngelaniPursuer, n=2)
+    cmd = c.act(observation([(0.0, 0.5), (0.0, -0.5)], (6.0, 0.0)))
+    assert cmd[0, 1] > 0.2 and cmd[1, 1] < -0.2  # repelled from each other
+    np.testing.assert_allclose(cmd[0], cmd[1] * [1, -1], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(cmd, axis=1), V_MAX)
+
+
+def test_without_an_evader_estimate_the_last_command_is_kept():
+    c = controller(APFPursuer)
+    first = c.act(observation([(0.0, 0.0)], None))
+    np.testing.assert_array_equal(first, 0.0)
+    chase = c.act(observation([(0.0, 0.0)], (0.0, 4.0)))
+    np.testing.assert_array_equal(c.act(observation([(0.0, 0.0)], None)), chase)
+
+
+@pytest.mark.parametrize("name", ["apf", "angelani", "janosov"])
+def test_commands_respect_the_speed_limit_on_random_scenes(name):
+    rng = np.random.default_rng(7)
+    c = make_controller(name)
+    c.reset(TaskConfig(num_pursuers=3, num_obstacles=0, evader_speed=1.0))
+    for _ in range(200):
+        pursuers = [tuple(rng.uniform(-8, 8, 2) / math.sqrt(2)) for _ in range(3)]
+        obs = observation(
+            pursuers,
+            tuple(rng.uniform(-6, 6, 2)),
+            yaws=list(rng.uniform(-math.pi, math.pi, 3)),
+            vels=[tuple(rng.uniform(-0.8, 0.8, 2)) for _ in range(3)],
+            evader_vel=tuple(rng.uniform(-1.5, 1.5, 2)),
+            lidar=[box_face(float(rng.uniform(0.4, 4.0))) for _ in range(3)],
+        )
+        cmd = c.act(obs)
+        assert cmd.shape == (3, 2) and np.isfinite(cmd).all()
+        assert np.linalg.norm(cmd, axis=1).max() <= V_MAX + 1e-9
+
+
+def test_hover_returns_zeros():
+    c = controller(HoverController, n=2)
+    np.testing.assert_array_equal(c.act(observation([(0.0, 0.0), (1.0, 0.0)], (3.0, 0.0))), 0.0)
+
+
+@pytest.mark.parametrize("name", ["apf", "angelani", "janosov"])
+def test_heuristics_fly_a_real_episode_towards_the_evader(name):
+    env = make_env(2, 3, 0.3, seed=3)  # an evader slower than the pursuers
+    c = make_controller(name)
+    c.reset(env.task.config)
+    ts = env.reset()
+    start = env.task.state["pos"]
+    d0 = np.linalg.norm(start[:2, :2] - start[2, :2], axis=1).min()
+    closest = d0
+    for _ in range(60):
+        ts = env.step(c.act(ts.observation))
+        pos = env.task.state["pos"]
+        closest = min(closest, np.linalg.norm(pos[:2, :2] - pos[2, :2], axis=1).min())
+        if ts.last():
+            break
+    assert env.task.outcome in ("running", "capture")
+    assert closest < d0 - 0.5
