@@ -18,7 +18,6 @@ from psto_mj.policies.heuristics import (
     JanosovPursuer,
 )
 from psto_mj.psto import DEFAULT_CONFIG, encode
-from psto_mj.tasks import make_env
 from psto_mj.tasks.config import TaskConfig
 
 V_MAX = 0.8
@@ -169,19 +168,7 @@ def test_hover_returns_zeros():
 
 
 @pytest.mark.parametrize("name", ["apf", "angelani", "janosov"])
-def test_heuristics_fly_a_real_episode_towards_the_evader(name):
-    env = make_env(2, 3, 0.3, seed=3)  # an evader slower than the pursuers
-    c = make_controller(name)
-    c.reset(env.task.config)
-    ts = env.reset()
-    start = env.task.state["pos"]
-    d0 = np.linalg.norm(start[:2, :2] - start[2, :2], axis=1).min()
-    closest = d0
-    for _ in range(60):
-        ts = env.step(c.act(ts.observation))
-        pos = env.task.state["pos"]
-        closest = min(closest, np.linalg.norm(pos[:2, :2] - pos[2, :2], axis=1).min())
-        if ts.last():
-            break
-    assert env.task.outcome in ("running", "capture")
+def test_heuristics_close_on_a_slow_evader_in_a_real_episode(name, closest_approach):
+    d0, closest, outcome = closest_approach(make_controller(name), steps=60)
+    assert outcome in ("running", "capture")
     assert closest < d0 - 0.5

@@ -36,20 +36,10 @@ def test_shipped_policy_is_deterministic_and_within_the_speed_limit(shipped):
         ts = env.step(a)
 
 
-def test_shipped_policy_closes_on_a_slow_evader(shipped):
-    env = make_env(2, 3, 0.3, seed=3)
-    shipped.reset(env.task.config)
-    ts = env.reset()
-    pos = env.task.state["pos"]
-    d0 = np.linalg.norm(pos[:2, :2] - pos[2, :2], axis=1).min()
-    closest = d0
-    for _ in range(80):
-        ts = env.step(shipped.act(ts.observation))
-        pos = env.task.state["pos"]
-        closest = min(closest, np.linalg.norm(pos[:2, :2] - pos[2, :2], axis=1).min())
-        if ts.last():
-            break
-    assert closest < d0 - 1.0 or env.task.outcome == "capture"
+def test_shipped_policy_closes_on_a_slow_evader(shipped, closest_approach):
+    # An untrained actor and the hover controller stay at the initial 3.6 m on this episode.
+    d0, closest, outcome = closest_approach(shipped)
+    assert closest < d0 - 1.0 or outcome == "capture"
 
 
 def test_shipped_policy_onnx_export_matches_torch(shipped, tmp_path):
