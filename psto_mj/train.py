@@ -71,6 +71,9 @@ class TrainConfig:
     entropy_coef: float = 0.003
     value_loss_coef: float = 1.0
     desired_kl: float = 0.01
+    schedule: str = "adaptive"
+    """Learning-rate schedule: ``adaptive`` (rsl-rl's KL-driven one, towards ``desired_kl``) or
+    ``fixed`` (``learning_rate`` throughout; also on ``--resume``, overriding the saved optimiser's)."""
     max_grad_norm: float = 1.0
     mixed_precision: bool = False
     """bf16 autocast in the update (faster on CPUs with AMX; check the PPO ratios if you turn it on)."""
@@ -99,6 +102,8 @@ class TrainConfig:
                 )
         if self.workers < 0:
             raise ValueError(f"TrainConfig.workers must be >= 0, got {self.workers}")
+        if self.schedule not in ("adaptive", "fixed"):
+            raise ValueError(f"TrainConfig.schedule must be 'adaptive' or 'fixed', got {self.schedule!r}")
         if (self.num_envs * self.steps_per_env) % self.mini_batches:
             raise ValueError("num_envs x steps_per_env must be divisible by mini_batches")
         self.curriculum()  # validates the stages
@@ -130,7 +135,7 @@ class TrainConfig:
                 "entropy_coef": self.entropy_coef,
                 "value_loss_coef": self.value_loss_coef,
                 "desired_kl": self.desired_kl,
-                "schedule": "adaptive",
+                "schedule": self.schedule,
                 "max_grad_norm": self.max_grad_norm,
                 "use_mixed_precision": self.mixed_precision,
             },
@@ -258,6 +263,10 @@ class _Run:
                     f"the checkpoint does not fit this configuration's networks (another architecture?): "
                     f"{str(err).splitlines()[0]}"
                 ) from err
+            if cfg.schedule == "fixed":  # the loaded optimiser carries the adaptive schedule's last rate
+                for group in self.runner.alg.optimizer.param_groups:
+                    group["lr"] = cfg.learning_rate
+                self.runner.alg.learning_rate = cfg.learning_rate
             self.iteration = int(resume["iteration"])
             self.samples = int(resume.get("samples", 0))
             self.wall = float(resume.get("wall_time", 0.0))

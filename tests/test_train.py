@@ -146,6 +146,14 @@ def test_bad_inputs_get_clear_errors(tmp_path):
         PursuitVecEnv(10, Curriculum(), FAST, num_workers=0)
     with pytest.raises(ValueError, match="unknown preset"):
         make_config("nope")
+    with pytest.raises(ValueError, match="schedule must be 'adaptive' or 'fixed', got 'cosine'"):
+        make_config("smoke", schedule="cosine")
+
+
+def test_learning_rate_schedule_reaches_rsl_rl():
+    assert make_config("smoke").rsl_rl_cfg(0.8)["algorithm"]["schedule"] == "adaptive"
+    fixed = make_config("smoke", schedule="fixed", learning_rate=1e-4).rsl_rl_cfg(0.8)["algorithm"]
+    assert fixed["schedule"] == "fixed" and fixed["learning_rate"] == 1e-4
 
 
 def test_curriculum_advances_on_success_rate_and_keeps_its_state():
