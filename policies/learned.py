@@ -56,6 +56,13 @@ def build_actor(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -
         return PSTOActor(obs, groups, "actor", 2, **cfg)
 
 
+def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
+    """Write atomically: a crash mid-write never leaves a broken checkpoint behind."""
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+
+
 def shipped_policy_path() -> Path:
     """Where the trained policy that ships with the package lives."""
     return Path(str(resources.files("psto_mj") / "data" / SHIPPED_POLICY))
@@ -202,9 +209,7 @@ class LearnedPolicy(Controller):
         }
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        torch.save(payload, tmp)
-        tmp.replace(path)
+        save_checkpoint(path, payload)
         return path
 
     def export_onnx(self, path: str | Path) -> Path:

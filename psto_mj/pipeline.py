@@ -30,6 +30,7 @@ class IntentEncoder:
         self.n = num_pursuers
         self.cfg = psto
         self.predictor = make_predictor(predictor, psto.horizon, psto.step_dt)
+        self._rows = np.arange(num_pursuers)[:, None]
         self._others = np.array(
             [[j for j in range(num_pursuers) if j != i] for i in range(num_pursuers)], dtype=np.int64
         ).reshape(num_pursuers, max(num_pursuers - 1, 0))
@@ -63,10 +64,10 @@ class IntentEncoder:
         # Teammates (eq. 9) and the evader go to the body frame in one call; each agent's
         # teammates are everyone else, gathered with a precomputed index.
         k1 = cfg.horizon + 1
-        others = self._others
-        team = est.teammates[np.arange(n)[:, None], others]
+        rows, others = self._rows, self._others
+        team = est.teammates[rows, others]
         mates = extrapolate_constant_velocity(team[..., :3], team[..., 3:6], cfg.horizon, cfg.step_dt)
-        mates[~est.teammates_valid[np.arange(n)[:, None], others]] = np.nan
+        mates[~est.teammates_valid[rows, others]] = np.nan
         world = np.concatenate([evader_world, mates.reshape(n, others.shape[1] * k1, 3)], axis=1)
         body = world_to_body(world, pos, quat)
         evader_body, mates_body = body[:, :k1], body[:, k1:].reshape(mates.shape)

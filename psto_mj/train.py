@@ -44,6 +44,7 @@ from psto_mj.policies.learned import (
     LearnedPolicy,
     PolicyLoadError,
     beta_distribution_cfg,
+    save_checkpoint,
 )
 from psto_mj.tasks.config import TaskConfig, apply_overrides, config_to_dict
 
@@ -191,11 +192,11 @@ def make_config(preset: str, **overrides: Any) -> TrainConfig:
 
 
 # ------------------------------------------------------------------------------------------ checkpoints
-def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
-    """Write atomically: a crash mid-write never leaves a broken checkpoint behind."""
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
+def config_from_checkpoint(saved: dict[str, Any], **overrides: Any) -> TrainConfig:
+    """The TrainConfig a checkpoint recorded (``train_config``), with ``overrides`` (None: keep)."""
+    values = {**saved, "stages": tuple(saved["stages"]), "critic_hidden": tuple(saved["critic_hidden"])}
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    return TrainConfig(**values)
 
 
 def load_checkpoint(path: str | Path) -> tuple[dict[str, Any], Path]:
@@ -542,13 +543,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume:
             resume, ckpt = load_checkpoint(args.resume)
             saved = resume["train_config"]
-            preset = args.preset or saved["preset"]
-            keep = {k: v for k, v in saved.items() if k not in ("preset",)}
-            keep["stages"] = tuple(keep["stages"])
-            keep["critic_hidden"] = tuple(keep["critic_hidden"])
-            cfg = TrainConfig(
-                **{**keep, "preset": preset, **{k: v for k, v in overrides.items() if v is not None}}
-            )
+            cfg = config_from_checkpoint(saved, preset=args.preset, **overrides)
             if cfg.actor != saved["actor"]:
                 raise PolicyLoadError("the checkpoint's actor architecture differs from the configuration")
             out = Path(args.out) if args.out else ckpt.parent

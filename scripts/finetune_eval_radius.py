@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from psto_mj.train import TrainConfig, load_checkpoint, train
+from psto_mj.train import config_from_checkpoint, load_checkpoint, train
 
 DROPPED_STAGE = 3
 
@@ -29,20 +29,17 @@ def main() -> None:
     args = parser.parse_args()
 
     resume, path = load_checkpoint(args.resume)
-    saved = dict(resume["train_config"])
+    saved = resume["train_config"]
     stages = list(saved["stages"])
-    if len(stages) <= DROPPED_STAGE or stages[DROPPED_STAGE]["capture_radius"] == 1.4:
+    if len(stages) <= DROPPED_STAGE or stages[DROPPED_STAGE]["capture_radius"] != 1.6:
         parser.error(f"{path}: not a default-curriculum run (stage {DROPPED_STAGE} is not the 1.6 m one)")
     stage = resume["curriculum"]["stage"]
     if stage != DROPPED_STAGE:
         parser.error(f"{path} is in curriculum stage {stage}, expected {DROPPED_STAGE}")
     del stages[DROPPED_STAGE]
-    saved["stages"] = tuple(stages)
-    saved["critic_hidden"] = tuple(saved["critic_hidden"])
-    if args.iterations is not None:
-        saved["iterations"] = args.iterations
+    cfg = config_from_checkpoint(saved, stages=tuple(stages), iterations=args.iterations)
     resume["curriculum"] = {**resume["curriculum"], "recent": [], "episodes_in_stage": 0}
-    train(TrainConfig(**saved), args.out, resume, quiet=args.quiet)
+    train(cfg, args.out, resume, quiet=args.quiet)
 
 
 if __name__ == "__main__":
