@@ -76,6 +76,9 @@ class TrainConfig:
     """Learning-rate schedule: ``adaptive`` (rsl-rl's KL-driven one, towards ``desired_kl``) or
     ``fixed`` (``learning_rate`` throughout; also on ``--resume``, overriding the saved optimiser's)."""
     max_grad_norm: float = 1.0
+    clipped_value_loss: bool = False
+    """PPO's value clipping (rsl-rl's default): keeps each value within ``clip`` of the rollout's per
+    update, which with returns of +-30 lets the critic move 0.2 per iteration; off by default."""
     mixed_precision: bool = False
     """bf16 autocast in the update (faster on CPUs with AMX; check the PPO ratios if you turn it on)."""
     learner_threads: int = 2
@@ -101,6 +104,9 @@ class TrainConfig:
                 raise ValueError(
                     f"TrainConfig.{name} must be a positive integer, got {getattr(self, name)!r}"
                 )
+        for name in ("clipped_value_loss", "mixed_precision"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"TrainConfig.{name} must be true or false, got {getattr(self, name)!r}")
         if self.workers < 0:
             raise ValueError(f"TrainConfig.workers must be >= 0, got {self.workers}")
         if self.schedule not in ("adaptive", "fixed"):
@@ -138,6 +144,7 @@ class TrainConfig:
                 "desired_kl": self.desired_kl,
                 "schedule": self.schedule,
                 "max_grad_norm": self.max_grad_norm,
+                "use_clipped_value_loss": self.clipped_value_loss,
                 "use_mixed_precision": self.mixed_precision,
             },
             "actor": {
@@ -192,9 +199,35 @@ def make_config(preset: str, **overrides: Any) -> TrainConfig:
 
 
 # ------------------------------------------------------------------------------------------ checkpoints
+BEFORE_OPTION: dict[str, Any] = {"schedule": "adaptive", "clipped_value_loss": True}
+"""How training behaved before each of these TrainConfig fields existed."""
+
+
+def parse_settings(items: list[str]) -> dict[str, Any]:
+    """``["key=value", ...]`` from ``--set`` as TrainConfig overrides (values parsed as JSON)."""
+    fields = {f.name for f in dataclasses.fields(TrainConfig)} - {"preset"}
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or key not in fields:
+            raise ValueError(
+                f"--set {item!r}: expected KEY=VALUE with KEY one of {', '.join(sorted(fields))}"
+            )
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text  # bare strings: --set schedule=fixed
+        if isinstance(value, list):
+            value = tuple(value) if key in ("critic_hidden", "stages") else value
+        out[key] = value
+    return out
+
+
 def config_from_checkpoint(saved: dict[str, Any], **overrides: Any) -> TrainConfig:
     """The TrainConfig a checkpoint recorded (``train_config``), with ``overrides`` (None: keep)."""
-    values = {**saved, "stages": tuple(saved["stages"]), "critic_hidden": tuple(saved["critic_hidden"])}
+    # Options added after a checkpoint was written take the value that checkpoint was trained with.
+    values = {**BEFORE_OPTION, **saved}
+    values.update(stages=tuple(saved["stages"]), critic_hidden=tuple(saved["critic_hidden"]))
     values.update({k: v for k, v in overrides.items() if v is not None})
     return TrainConfig(**values)
 
@@ -454,8 +487,13 @@ PROGRESS_FIELDS = [
 ]
 
 
-def plot_learning_curve(run_dir: Path) -> Path | None:
-    """learning_curve.png from progress.csv: success rate and return against samples, stages shaded."""
+def plot_learning_curve(
+    run_dir: Path, events: dict[int, str] | None = None, title: str = "PSTO training"
+) -> Path | None:
+    """learning_curve.png from progress.csv: success rate and return against samples, stages shaded.
+
+    ``events`` maps iterations to labels drawn as vertical lines (e.g. the shipped checkpoint).
+    """
     path = run_dir / "progress.csv"
     if not path.exists():
         return None
@@ -472,7 +510,16 @@ def plot_learning_curve(run_dir: Path) -> Path | None:
     sr = np.array([float(r["success_rate"]) for r in rows])
     ret = np.array([float(r["mean_return"]) for r in rows])
     stage = np.array([int(r["stage"]) for r in rows])
-    smooth = lambda v, k=10: np.convolve(np.nan_to_num(v), np.ones(k) / k, mode="same") if len(v) >= k else v  # noqa: E731
+
+    def smooth(v: np.ndarray, k: int = 10) -> np.ndarray:
+        # Iterations without a finished episode (NaN) are skipped, not counted as zero.
+        if len(v) < k:
+            return v
+        ok = np.isfinite(v)
+        total = np.convolve(np.where(ok, v, 0.0), np.ones(k), mode="same")
+        count = np.convolve(ok.astype(float), np.ones(k), mode="same")
+        return np.divide(total, count, out=np.full_like(total, np.nan), where=count > 0)
+
     fig, (a, b) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     a.plot(x, sr, ".", alpha=0.25, color="tab:blue")
     a.plot(x, smooth(sr), color="tab:blue", label="capture rate (training episodes)")
@@ -485,8 +532,14 @@ def plot_learning_curve(run_dir: Path) -> Path | None:
         for s in np.unique(stage):
             xs = x[stage == s]
             ax.axvspan(xs.min(), xs.max(), color=f"C{s % 10}", alpha=0.06)
-    a.set_title("PSTO training (shaded: curriculum stages)")
-    a.legend(loc="lower right")
+    iterations = np.array([int(r["iteration"]) for r in rows])
+    for it, label in (events or {}).items():
+        at = x[np.searchsorted(iterations, it).clip(0, len(x) - 1)]
+        for ax in (a, b):
+            ax.axvline(at, color="0.3", linestyle="--", linewidth=0.8)
+        a.annotate(label, (at, 0.98), rotation=90, fontsize=7, ha="right", va="top")
+    a.set_title(f"{title} (shaded: curriculum stages)")
+    a.legend(loc="lower left")
     fig.tight_layout()
     out = run_dir / "learning_curve.png"
     fig.savefig(out, dpi=120)
@@ -530,16 +583,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--iterations", type=int, default=None, help="total PPO iterations")
     parser.add_argument("--workers", type=int, default=None, help="simulation processes (0: in-process)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="any TrainConfig field, e.g. --set schedule=fixed --set learning_rate=1e-4 (repeatable)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    overrides = {
-        "seed": args.seed,
-        "num_envs": args.num_envs,
-        "iterations": args.iterations,
-        "workers": args.workers,
-    }
     resume = None
     try:
+        flags = {"seed": args.seed, "num_envs": args.num_envs, "iterations": args.iterations}
+        flags["workers"] = args.workers
+        overrides = {**parse_settings(args.set), **{k: v for k, v in flags.items() if v is not None}}
         if args.resume:
             resume, ckpt = load_checkpoint(args.resume)
             saved = resume["train_config"]

@@ -6,7 +6,8 @@ The default curriculum's fourth stage (index 3: 0.8-1.2 m/s, capture radius 1.6 
 a checkpoint saved in it resumes in the next one: 2 pursuers, 0.8-1.4 m/s, 0-9 obstacles and the
 1.4 m radius that ``python -m psto_mj.evaluate`` uses. The stage's success history restarts empty;
 everything else (weights, optimiser, iteration, seed schedule) continues as with ``--resume``.
-The shipped policy is iteration 175 of this run from ``checkpoints/default/model_150.pt``.
+Its iteration 175 (from ``checkpoints/default/model_150.pt``) is where the shipped policy's last
+run starts (``checkpoints/value_noclip``, README "The shipped learned policy").
 """
 
 from __future__ import annotations

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -14,7 +15,7 @@ import torch
 from psto_mj.curriculum import Curriculum, Stage
 from psto_mj.policies.learned import LearnedPolicy, PolicyLoadError
 from psto_mj.tasks.pursuit import GLOBAL_STATE_DIM
-from psto_mj.train import load_checkpoint, make_config
+from psto_mj.train import config_from_checkpoint, load_checkpoint, make_config, parse_settings
 from psto_mj.vecenv import PursuitVecEnv
 
 FAST = {"perception": True, "episode_steps": 40}
@@ -111,10 +112,15 @@ def test_smoke_run_writes_everything_and_resumes(tmp_path):
     # Pretend the curriculum had advanced, then resume: stage, iteration and optimiser carry on.
     ckpt["curriculum"]["stage"] = 1
     torch.save(ckpt, out / "latest.pt")
-    r = run_cli("--resume", str(out), "--iterations", "3", "--workers", "0", "--quiet")
+    r = run_cli(
+        *("--resume", str(out), "--iterations", "3", "--workers", "0", "--quiet"),
+        *("--set", "schedule=fixed", "--set", "learning_rate=5e-5"),
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     resumed, _ = load_checkpoint(out)
     assert resumed["iteration"] == 3 and resumed["stage"] == 1
+    assert resumed["train_config"]["schedule"] == "fixed"
+    assert [g["lr"] for g in resumed["optimizer_state_dict"]["param_groups"]] == [5e-5]
     rows = (out / "progress.csv").read_text().strip().splitlines()
     assert [int(line.split(",")[0]) for line in rows[1:]] == [0, 1, 2]
     assert rows[-1].split(",")[3] == "1"  # the resumed iteration ran in stage 1
@@ -154,6 +160,29 @@ def test_learning_rate_schedule_reaches_rsl_rl():
     assert make_config("smoke").rsl_rl_cfg(0.8)["algorithm"]["schedule"] == "adaptive"
     fixed = make_config("smoke", schedule="fixed", learning_rate=1e-4).rsl_rl_cfg(0.8)["algorithm"]
     assert fixed["schedule"] == "fixed" and fixed["learning_rate"] == 1e-4
+
+
+def test_set_overrides_parse_json_and_fail_on_unknown_fields():
+    got = parse_settings(["schedule=fixed", "learning_rate=1e-4", "clipped_value_loss=true"])
+    assert got == {"schedule": "fixed", "learning_rate": 1e-4, "clipped_value_loss": True}
+    assert parse_settings(["critic_hidden=[64, 64]"]) == {"critic_hidden": (64, 64)}
+    assert make_config("smoke", **parse_settings(["epochs=3"])).epochs == 3
+    with pytest.raises(ValueError, match="KEY one of .*clipped_value_loss"):
+        parse_settings(["lr=1e-4"])
+    with pytest.raises(ValueError, match="expected KEY=VALUE"):
+        parse_settings(["schedule"])
+    with pytest.raises(ValueError, match="clipped_value_loss must be true or false, got 'maybe'"):
+        make_config("smoke", **parse_settings(["clipped_value_loss=maybe"]))
+
+
+def test_value_clipping_is_off_by_default_and_old_checkpoints_keep_theirs():
+    cfg = make_config("smoke")
+    assert cfg.rsl_rl_cfg(0.8)["algorithm"]["use_clipped_value_loss"] is False
+    saved = json.loads(json.dumps(dataclasses.asdict(cfg)))
+    del saved["clipped_value_loss"], saved["schedule"]  # as written before these options existed
+    old = config_from_checkpoint(saved)
+    assert old.clipped_value_loss is True and old.schedule == "adaptive"
+    assert config_from_checkpoint(saved, clipped_value_loss=False).clipped_value_loss is False
 
 
 def test_curriculum_advances_on_success_rate_and_keeps_its_state():

@@ -20,7 +20,7 @@ def shipped() -> LearnedPolicy:
 
 def test_shipped_policy_is_small_and_records_its_provenance(shipped):
     assert shipped_policy_path().stat().st_size < 2_000_000
-    assert shipped.meta["iteration"] == 175 and shipped.meta["samples"] == 537_600
+    assert shipped.meta["iteration"] == 325 and shipped.meta["samples"] == 998_400
     assert shipped.psto.rows == 6 and shipped.psto.cols == 120 and shipped.max_speed == pytest.approx(0.8)
 
 
@@ -46,7 +46,7 @@ def test_shipped_policy_onnx_export_matches_torch(shipped, tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         onnx = LearnedPolicy(shipped.export_onnx(tmp_path / "psto.onnx"))
-    assert onnx.meta["iteration"] == 175
+    assert onnx.meta["iteration"] == 325
     rng = np.random.default_rng(0)
     psto = rng.uniform(0, 10, (8, 2, 6, 120)).astype(np.float32)
     psto[:, 1] = rng.uniform(0, 2, (8, 6, 120))

@@ -1,0 +1,57 @@
+"""Draw the shipped policy's whole training history as one learning curve (docs/learning_curve.png).
+
+    python scripts/lineage_curve.py --out docs/learning_curve.png
+
+The shipped policy continues three committed runs (README, "The shipped learned policy"):
+``checkpoints/default`` up to iteration 150, ``checkpoints/finetune_r14`` (the 1.4 m capture
+radius) up to 175, and ``checkpoints/value_noclip`` (value clipping off, fixed learning rate
+1e-4) from there; this joins their progress.csv rows at those iterations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import shutil
+import tempfile
+from pathlib import Path
+
+from psto_mj.train import plot_learning_curve
+
+ROOT = Path(__file__).resolve().parents[1]
+LINEAGE = (  # run directory, first iteration taken from it
+    ("checkpoints/default", 0),
+    ("checkpoints/finetune_r14", 150),
+    ("checkpoints/value_noclip", 175),
+)
+EVENTS = {150: "radius 1.4 m", 175: "value clipping off", 325: "shipped (325)"}
+
+
+def joined_rows() -> list[dict[str, str]]:
+    rows: list[dict[str, str]] = []
+    for i, (run, start) in enumerate(LINEAGE):
+        end = LINEAGE[i + 1][1] if i + 1 < len(LINEAGE) else None
+        with open(ROOT / run / "progress.csv") as f:
+            part = [r for r in csv.DictReader(f) if int(r["iteration"]) >= start]
+        rows += [r for r in part if end is None or int(r["iteration"]) < end]
+    return rows
+
+
+def main() -> None:
+    fmt = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=fmt)
+    parser.add_argument("--out", type=Path, default=ROOT / "docs/learning_curve.png")
+    args = parser.parse_args()
+    rows = joined_rows()
+    with tempfile.TemporaryDirectory() as tmp:
+        with open(Path(tmp) / "progress.csv", "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        png = plot_learning_curve(Path(tmp), EVENTS, title="Shipped policy's training")
+        shutil.copy(png, args.out)
+    print(f"{args.out}: {len(rows)} iterations, {rows[-1]['samples']} agent-steps")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,32 @@
+"""The README's result tables are what the committed evaluation results say."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+HEURISTICS = ROOT / "results/heuristics_2v1/results.csv"
+POLICY = ROOT / "results/psto_2v1/results.csv"
+
+
+def table(*args: str) -> str:
+    cmd = [sys.executable, str(ROOT / "scripts/readme_tables.py"), *args]
+    result = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return result.stdout.strip()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [("heuristics", str(HEURISTICS)), ("policy", str(POLICY), "--heuristics", str(HEURISTICS))],
+    ids=["heuristics", "policy"],
+)
+def test_readme_table_matches_the_committed_results(args):
+    text = table(*args)
+    assert text.count("\n") == 21  # header, rule and the 20 cells of the 2-vs-1 grid
+    assert text in (ROOT / "README.md").read_text(), (
+        f"README is out of date: paste `python scripts/readme_tables.py {' '.join(args)}`"
+    )
