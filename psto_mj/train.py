@@ -201,6 +201,8 @@ def make_config(preset: str, **overrides: Any) -> TrainConfig:
 # ------------------------------------------------------------------------------------------ checkpoints
 BEFORE_OPTION: dict[str, Any] = {"schedule": "adaptive", "clipped_value_loss": True}
 """How training behaved before each of these TrainConfig fields existed."""
+TUPLE_FIELDS = ("critic_hidden", "stages")
+"""TrainConfig fields that are tuples (JSON, in config.json, checkpoints and --set, has lists)."""
 
 
 def parse_settings(items: list[str]) -> dict[str, Any]:
@@ -217,9 +219,7 @@ def parse_settings(items: list[str]) -> dict[str, Any]:
             value = json.loads(text)
         except json.JSONDecodeError:
             value = text  # bare strings: --set schedule=fixed
-        if isinstance(value, list):
-            value = tuple(value) if key in ("critic_hidden", "stages") else value
-        out[key] = value
+        out[key] = tuple(value) if key in TUPLE_FIELDS and isinstance(value, list) else value
     return out
 
 
@@ -227,7 +227,7 @@ def config_from_checkpoint(saved: dict[str, Any], **overrides: Any) -> TrainConf
     """The TrainConfig a checkpoint recorded (``train_config``), with ``overrides`` (None: keep)."""
     # Options added after a checkpoint was written take the value that checkpoint was trained with.
     values = {**BEFORE_OPTION, **saved}
-    values.update(stages=tuple(saved["stages"]), critic_hidden=tuple(saved["critic_hidden"]))
+    values.update({name: tuple(saved[name]) for name in TUPLE_FIELDS})
     values.update({k: v for k, v in overrides.items() if v is not None})
     return TrainConfig(**values)
 
@@ -487,25 +487,33 @@ PROGRESS_FIELDS = [
 ]
 
 
-def plot_learning_curve(
-    run_dir: Path, events: dict[int, str] | None = None, title: str = "PSTO training"
-) -> Path | None:
-    """learning_curve.png from progress.csv: success rate and return against samples, stages shaded.
-
-    ``events`` maps iterations to labels drawn as vertical lines (e.g. the shipped checkpoint).
-    """
+def plot_learning_curve(run_dir: Path) -> Path | None:
+    """``run_dir``/learning_curve.png from its progress.csv (see :func:`plot_progress`)."""
     path = run_dir / "progress.csv"
     if not path.exists():
         return None
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return None
+    return plot_progress(rows, run_dir / "learning_curve.png")
+
+
+def plot_progress(
+    rows: list[dict[str, str]],
+    out: Path,
+    events: dict[int, str] | None = None,
+    title: str = "PSTO training",
+) -> Path:
+    """Success rate and return against samples from progress.csv rows, curriculum stages shaded.
+
+    ``events`` maps iterations to labels drawn as vertical lines (e.g. the shipped checkpoint).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        return None
     x = np.array([float(r["samples"]) for r in rows]) / 1e6
     sr = np.array([float(r["success_rate"]) for r in rows])
     ret = np.array([float(r["mean_return"]) for r in rows])
@@ -541,7 +549,6 @@ def plot_learning_curve(
     a.set_title(f"{title} (shaded: curriculum stages)")
     a.legend(loc="lower left")
     fig.tight_layout()
-    out = run_dir / "learning_curve.png"
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
@@ -594,8 +601,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     resume = None
     try:
-        flags = {"seed": args.seed, "num_envs": args.num_envs, "iterations": args.iterations}
-        flags["workers"] = args.workers
+        flags = {
+            "seed": args.seed,
+            "num_envs": args.num_envs,
+            "iterations": args.iterations,
+            "workers": args.workers,
+        }
         overrides = {**parse_settings(args.set), **{k: v for k, v in flags.items() if v is not None}}
         if args.resume:
             resume, ckpt = load_checkpoint(args.resume)

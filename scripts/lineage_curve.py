@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import argparse
 import csv
-import shutil
-import tempfile
 from pathlib import Path
 
-from psto_mj.train import plot_learning_curve
+from psto_mj.train import plot_progress
 
 ROOT = Path(__file__).resolve().parents[1]
 LINEAGE = (  # run directory, first iteration taken from it
@@ -43,13 +41,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "docs/learning_curve.png")
     args = parser.parse_args()
     rows = joined_rows()
-    with tempfile.TemporaryDirectory() as tmp:
-        with open(Path(tmp) / "progress.csv", "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-        png = plot_learning_curve(Path(tmp), EVENTS, title="Shipped policy's training")
-        shutil.copy(png, args.out)
+    plot_progress(rows, args.out, EVENTS, title="Shipped policy's training")
     print(f"{args.out}: {len(rows)} iterations, {rows[-1]['samples']} agent-steps")
 
 
