@@ -21,8 +21,14 @@ import math
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
-from rsl_rl.models import CNNModel
 from tensordict import TensorDict
+
+from psto_mj.policies.compat import library_mismatch
+
+try:
+    from rsl_rl.models import CNNModel
+except ImportError as _err:  # rsl-rl before 5 had no models package
+    raise library_mismatch("rsl-rl-lib", _err) from _err
 
 
 class _CircularConv(nn.Module):
@@ -123,15 +129,16 @@ class PSTOActor(CNNModel):
     ) -> None:
         psto = obs["psto"]
         enc = DualStreamEncoder(rows=psto.shape[2], cols=psto.shape[3], **(encoder or {}))
+        # Keywords, not positions: rsl-rl 6 inserted ``network_cfg`` before ``distribution_cfg``.
         super().__init__(
             obs,
             obs_groups,
             obs_set,
             output_dim,
-            hidden_dims,
-            activation,
-            obs_normalization,
-            distribution_cfg,
+            hidden_dims=hidden_dims,
+            activation=activation,
+            obs_normalization=obs_normalization,
+            distribution_cfg=distribution_cfg,
             cnns={"psto": enc},
         )
 

@@ -21,6 +21,7 @@ import torch
 
 from psto_mj.policies.actor import PSTOActor, actor_obs_example
 from psto_mj.policies.base import Controller
+from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError, library_mismatch
 from psto_mj.psto import PSTOConfig
 
 CHECKPOINT_FORMAT = "psto_mj.checkpoint"
@@ -33,8 +34,7 @@ DEFAULT_ACTOR_CFG: dict[str, Any] = {
 }
 
 
-class PolicyLoadError(ValueError):
-    """A file is not a usable psto_mj policy (wrong format, architecture or corrupt)."""
+__all__ = ["LearnedPolicy", "LibraryMismatchError", "PolicyLoadError", "build_actor", "save_checkpoint"]
 
 
 def beta_distribution_cfg(max_speed: float) -> dict[str, Any]:
@@ -47,7 +47,24 @@ def beta_distribution_cfg(max_speed: float) -> dict[str, Any]:
 
 
 def build_actor(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> PSTOActor:
-    """The actor network exactly as training builds it (through rsl-rl) for these settings."""
+    """The actor network exactly as training builds it (through rsl-rl) for these settings.
+
+    Raises :class:`LibraryMismatchError` when rsl-rl cannot build even the default architecture
+    (its API changed), :class:`PolicyLoadError` when only ``actor_cfg`` cannot be built.
+    """
+    try:
+        return _build(actor_cfg, psto, max_speed)
+    except (TypeError, ValueError, KeyError, AttributeError) as err:
+        if actor_cfg != DEFAULT_ACTOR_CFG:
+            try:
+                _build(DEFAULT_ACTOR_CFG, PSTOConfig(), max_speed)
+            except (TypeError, ValueError, KeyError, AttributeError):
+                raise library_mismatch("rsl-rl-lib", err) from err
+            raise PolicyLoadError(f"the actor architecture {actor_cfg} cannot be built: {err}") from err
+        raise library_mismatch("rsl-rl-lib", err) from err
+
+
+def _build(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> PSTOActor:
     obs = actor_obs_example(psto.rows, psto.cols)
     groups = {"actor": ["psto", "proprio"]}
     cfg = {k: v for k, v in actor_cfg.items() if k != "class_name"}
@@ -133,10 +150,10 @@ class LearnedPolicy(Controller):
         self.meta = {
             k: data.get(k) for k in ("iteration", "stage", "task", "samples", "wall_time") if k in data
         }
+        actor = build_actor(self.actor_cfg, self.psto, self.max_speed)
         try:
-            actor = build_actor(self.actor_cfg, self.psto, self.max_speed)
             actor.load_state_dict(data["actor_state_dict"])
-        except (RuntimeError, TypeError, ValueError) as err:
+        except RuntimeError as err:  # missing, unexpected or differently shaped tensors
             raise PolicyLoadError(
                 f"{self.path}: the weights do not fit the actor architecture {self.actor_cfg} "
                 f"(a checkpoint from another architecture or version?): {str(err).splitlines()[0]}"
@@ -186,7 +203,7 @@ class LearnedPolicy(Controller):
     def _plain(self) -> torch.nn.Module:
         """The actor on plain tensors (proprio, psto), without TensorDict overhead per call."""
         if getattr(self, "_plain_module", None) is None:
-            self._plain_module = self.actor.as_onnx(verbose=False).eval()
+            self._plain_module = self.actor.as_onnx().eval()
         return self._plain_module
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -223,7 +240,7 @@ class LearnedPolicy(Controller):
             raise ValueError("this policy was loaded from ONNX already")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        wrapper = self.actor.as_onnx(verbose=False).eval()
+        wrapper = self.actor.as_onnx().eval()
         tmp = path.with_suffix(".tmp.onnx")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation chatter

@@ -22,11 +22,13 @@ import argparse
 import contextlib
 import csv
 import dataclasses
-import io
+import importlib.metadata
 import json
 import os
 import sys
 import time
+from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,8 +38,11 @@ import numpy as np
 # Idle OpenMP threads should sleep, not spin: the learner shares the cores with simulation workers.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import torch  # noqa: E402
+from rsl_rl.algorithms import PPO  # noqa: E402
+from rsl_rl.runners import OnPolicyRunner  # noqa: E402
 
 from psto_mj.curriculum import DEFAULT_STAGES, Curriculum, Stage
+from psto_mj.policies.compat import library_mismatch, raised_in
 from psto_mj.policies.learned import (
     CHECKPOINT_FORMAT,
     DEFAULT_ACTOR_CFG,
@@ -124,15 +129,18 @@ class TrainConfig:
         return Curriculum(stages, self.advance_at, self.window, self.min_episodes)
 
     def rsl_rl_cfg(self, max_speed: float) -> dict[str, Any]:
-        """The runner configuration rsl-rl 5.x reads."""
+        """The runner configuration rsl-rl 6.x reads."""
         return {
             "num_steps_per_env": self.steps_per_env,
-            "save_interval": self.save_interval,
+            # rsl-rl asks PursuitRunner to save after every iteration (latest.pt); PursuitRunner keeps
+            # model_<N>.pt every TrainConfig.save_interval iterations.
+            "save_interval": 1,
             "obs_groups": {"actor": ["psto", "proprio"], "critic": ["critic"]},
             "check_for_nan": True,
             "logger": "tensorboard",
             "algorithm": {
-                "class_name": "PPO",
+                "class_name": "psto_mj.train:PursuitPPO",
+                "learner_threads": self.learner_threads,
                 "learning_rate": self.learning_rate,
                 "num_learning_epochs": self.epochs,
                 "num_mini_batches": self.mini_batches,
@@ -248,14 +256,83 @@ def load_checkpoint(path: str | Path) -> tuple[dict[str, Any], Path]:
     return data, path
 
 
+class PursuitPPO(PPO):
+    """rsl-rl's PPO with the thread policy of a shared 2-core machine.
+
+    The rollout runs on one torch thread: batch inference of a few dozen rows is fastest there,
+    and OpenMP threads that spin while the simulation workers hold the cores cost 100x (measured).
+    The update gets ``learner_threads``. ``update_seconds`` is the last update's wall time.
+    """
+
+    def __init__(self, *args: Any, learner_threads: int = 1, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.learner_threads = max(1, int(learner_threads))
+        self.update_seconds = 0.0
+
+    def update(self) -> tuple[dict[str, float], dict[str, float]]:
+        t0 = time.perf_counter()
+        torch.set_num_threads(self.learner_threads)
+        try:
+            return super().update()
+        finally:
+            torch.set_num_threads(1)
+            self.update_seconds = time.perf_counter() - t0
+
+
+class PursuitRunner(OnPolicyRunner):
+    """rsl-rl's ``OnPolicyRunner`` whose checkpoints are psto_mj's.
+
+    rsl-rl's loop calls :meth:`save` every ``save_interval`` iterations; the training run sets
+    that to 1, and this override writes ``latest.pt`` after every iteration and ``model_<N>.pt``
+    (N = iterations completed) every ``keep_every`` iterations and at the end, atomically, with
+    the payload ``make_payload()`` returns. A killed run thus loses at most one iteration.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        train_cfg: dict[str, Any],
+        log_dir: str | None,
+        device: str,
+        make_payload: Callable[[], dict[str, Any]],
+        keep_every: int,
+    ) -> None:
+        super().__init__(env, train_cfg, log_dir, device)
+        self.make_payload, self.keep_every = make_payload, keep_every
+        self.end_iteration: int | None = None
+        self._saved: int | None = None
+
+    @property
+    def completed(self) -> int:
+        """Iterations completed (rsl-rl counts the index of the last one)."""
+        last = self.current_learning_iteration
+        return 0 if last is None else last + 1
+
+    def save(self, path: str, infos: dict | None = None) -> None:  # noqa: ARG002 (rsl-rl's name)
+        n = self.completed
+        if n == self._saved or self.logger.log_dir is None:
+            return
+        payload = self.make_payload()
+        out = Path(self.logger.log_dir)
+        if n % self.keep_every == 0 or n == self.end_iteration:
+            save_checkpoint(out / f"model_{n}.pt", payload)
+        save_checkpoint(out / "latest.pt", payload)
+        self._saved = n
+
+    def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
+        self.end_iteration = self.completed + num_learning_iterations
+        torch.set_num_threads(1)
+        # rsl-rl prints a report per iteration; TensorBoard and progress.csv hold the same numbers.
+        with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):
+            super().learn(num_learning_iterations, init_at_random_ep_len)
+
+
 class _Run:
-    """Training loop around rsl-rl's PPO: rollout, update, log, checkpoint."""
+    """One training run: the worlds, rsl-rl's runner, the curriculum, progress rows, checkpoints."""
 
     def __init__(
         self, cfg: TrainConfig, out: Path | None, resume: dict[str, Any] | None, quiet: bool
     ) -> None:
-        from rsl_rl.runners import OnPolicyRunner
-
         from psto_mj.vecenv import PursuitVecEnv
 
         self.cfg, self.out, self.quiet = cfg, out, quiet
@@ -282,13 +359,25 @@ class _Run:
             max_episode_steps=self.task.episode_steps,
         )
         log_dir = str(out) if (out is not None and rank == 0) else None
-        with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the models; config.json has them
-            self.runner = OnPolicyRunner(
-                self.env, cfg.rsl_rl_cfg(self.task.pursuer_max_speed), log_dir, device
-            )
-        self.iteration = 0
+        try:
+            with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):  # rsl-rl prints the models
+                self.runner = PursuitRunner(
+                    self.env,
+                    cfg.rsl_rl_cfg(self.task.pursuer_max_speed),
+                    log_dir,
+                    device,
+                    self.checkpoint,
+                    cfg.save_interval,
+                )
+        except (TypeError, KeyError, AttributeError, ValueError) as err:
+            self.env.close()
+            if raised_in(err, "rsl_rl"):
+                raise library_mismatch("rsl-rl-lib", err) from err
+            raise
+        self.runner.iteration_callbacks.append(self._after_iteration)
         self.samples = 0
         self.wall = 0.0
+        self._returns: deque[float] = deque(maxlen=100)
         if resume is not None:
             try:
                 self.runner.alg.load(resume, None, strict=True)
@@ -301,11 +390,17 @@ class _Run:
                 for group in self.runner.alg.optimizer.param_groups:
                     group["lr"] = cfg.learning_rate
                 self.runner.alg.learning_rate = cfg.learning_rate
-            self.iteration = int(resume["iteration"])
+            done = int(resume["iteration"])
+            self.runner.current_learning_iteration = done - 1 if done > 0 else None
             self.samples = int(resume.get("samples", 0))
             self.wall = float(resume.get("wall_time", 0.0))
         elif cfg.bc_episodes > 0 and cfg.bc_controller:
             self.warm_start()
+
+    @property
+    def iteration(self) -> int:
+        """PPO iterations completed (the index of the next one)."""
+        return self.runner.completed
 
     def warm_start(self) -> None:
         """Clone ``bc_controller`` into the actor (and fit the critic) before the first PPO iteration."""
@@ -351,103 +446,73 @@ class _Run:
             max_speed=self.task.pursuer_max_speed,
             task=config_to_dict(self.task),
             train_config=dataclasses.asdict(self.cfg),
+            library={"rsl-rl-lib": _version("rsl-rl-lib"), "torch": torch.__version__},
         )
         return payload
-
-    def save(self) -> None:
-        if self.out is None or self.rank != 0:
-            return
-        payload = self.checkpoint()
-        save_checkpoint(self.out / f"model_{self.iteration}.pt", payload)
-        save_checkpoint(self.out / "latest.pt", payload)
 
     def learn(self, iterations: int) -> None:
         from tqdm import tqdm
 
-        runner, alg, env = self.runner, self.runner.alg, self.env
-        obs = env.get_observations()
-        alg.train_mode()
-        if runner.is_distributed:
-            alg.broadcast_parameters()
-        runner.logger.init_logging_writer()
-        end = self.iteration + iterations
-        bar = tqdm(
+        self._bar = tqdm(
             total=iterations, desc="train", unit="it", disable=self.quiet or self.rank != 0, mininterval=2.0
         )
-        progress = self._progress_writer()
+        self._progress_file = None
+        self._progress = self._progress_writer()
+        self._last = time.time()
         try:
-            while self.iteration < end:
-                t0 = time.time()
-                outcomes: list[str] = []
-                # Batch inference of a few dozen rows is fastest on one thread, and OpenMP threads
-                # that spin while the simulation workers hold the cores cost 100x (measured).
-                torch.set_num_threads(1)
-                with torch.inference_mode():
-                    for _ in range(self.cfg.steps_per_env):
-                        actions = alg.act(obs)
-                        obs, rewards, dones, extras = env.step(actions)
-                        alg.process_env_step(obs, rewards, dones, extras)
-                        runner.logger.process_env_step(rewards, dones, extras, None)
-                        outcomes += [ep["outcome"] for ep in env.finished_episodes]
-                    t1 = time.time()
-                    alg.compute_returns(obs)
-                torch.set_num_threads(max(1, self.cfg.learner_threads))
-                loss = alg.update()
-                t2 = time.time()
-                self.samples += self.cfg.steps_per_env * self.cfg.num_envs
-                self.wall += t2 - t0
-                runner.current_learning_iteration = self.iteration
-                with contextlib.redirect_stdout(io.StringIO()):
-                    runner.logger.log(
-                        self.iteration,
-                        0,
-                        end,
-                        t1 - t0,
-                        t2 - t1,
-                        loss,
-                        alg.learning_rate,
-                        alg.get_policy().output_std,
-                        None,
-                    )
-                row = self._row(outcomes, t1 - t0, t2 - t1, loss)
-                if progress is not None:
-                    progress.writerow(row)
-                    self._progress_file.flush()
-                bar.update(1)
-                bar.set_postfix(
-                    stage=row["stage"],
-                    sr=f"{row['success_rate']:.2f}",
-                    ret=f"{row['mean_return']:.1f}",
-                    fps=int(row["samples_per_s"]),
-                )
-                self.iteration += 1
-                if self.iteration % self.cfg.save_interval == 0:
-                    self.save()
+            self.runner.learn(iterations)
         except KeyboardInterrupt:
-            print("\ninterrupted: saving a checkpoint", file=sys.stderr)
+            print(f"\ninterrupted: latest.pt holds iteration {self.iteration}", file=sys.stderr)
             raise
         finally:
-            bar.close()
-            self.save()
-            if progress is not None:
+            self._bar.close()
+            if self._progress_file is not None:
                 self._progress_file.close()
 
-    def _progress_writer(self):
+    def _after_iteration(self, runner: PursuitRunner, it: int, loss: dict, stats: dict) -> None:
+        """rsl-rl's per-iteration callback: bookkeeping, progress row and bar."""
+        now = time.time()
+        total, self._last = now - self._last, now
+        learn = runner.alg.update_seconds
+        self.samples += self.cfg.steps_per_env * self.cfg.num_envs
+        self.wall += total
+        episodes = self.env.pop_finished()
+        self._returns.extend(ep["return"] for ep in episodes)
+        row = self._row(it, [ep["outcome"] for ep in episodes], total - learn, learn, loss)
+        if self._progress is not None:
+            self._progress.writerow(row)
+            self._progress_file.flush()
+        self._bar.update(1)
+        self._bar.set_postfix(
+            stage=row["stage"],
+            sr=f"{row['success_rate']:.2f}",
+            ret=f"{row['mean_return']:.1f}",
+            fps=int(row["samples_per_s"]),
+        )
+
+    def _progress_writer(self) -> csv.DictWriter | None:
+        """progress.csv for appending; rows of iterations after the checkpoint resumed from (a run
+        killed between a row and its checkpoint) are dropped first, so each iteration appears once."""
         if self.out is None or self.rank != 0:
             return None
         path = self.out / "progress.csv"
-        new = not path.exists()
-        self._progress_file = open(path, "a", newline="")  # noqa: SIM115 (open for the whole run)
-        writer = csv.DictWriter(self._progress_file, fieldnames=PROGRESS_FIELDS)
-        if new:
+        rows = []
+        if path.exists():
+            with open(path, newline="") as f:
+                rows = [r for r in csv.DictReader(f) if int(r["iteration"]) < self.iteration]
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=PROGRESS_FIELDS, extrasaction="ignore")
             writer.writeheader()
-        return writer
+            writer.writerows(rows)
+        tmp.replace(path)
+        self._progress_file = open(path, "a", newline="")  # noqa: SIM115 (open for the whole run)
+        return csv.DictWriter(self._progress_file, fieldnames=PROGRESS_FIELDS)
 
-    def _row(self, outcomes: list[str], collect: float, learn: float, loss: dict) -> dict[str, Any]:
-        rewards = list(self.runner.logger.rewbuffer)
+    def _row(self, it: int, outcomes: list[str], collect: float, learn: float, loss: dict) -> dict[str, Any]:
         n = len(outcomes)
         return {
-            "iteration": self.iteration,
+            "iteration": it,
             "samples": self.samples,
             "wall_time": round(self.wall, 2),
             "stage": self.curriculum.stage,
@@ -455,7 +520,7 @@ class _Run:
             "success_rate": outcomes.count("capture") / n if n else float("nan"),
             "collision_rate": outcomes.count("collision") / n if n else float("nan"),
             "curriculum_success_rate": round(self.curriculum.success_rate, 4),
-            "mean_return": float(np.mean(rewards)) if rewards else float("nan"),
+            "mean_return": float(np.mean(self._returns)) if self._returns else float("nan"),
             "collect_s": round(collect, 3),
             "learn_s": round(learn, 3),
             "samples_per_s": self.cfg.steps_per_env * self.cfg.num_envs / max(collect + learn, 1e-9),
@@ -466,6 +531,13 @@ class _Run:
 
     def close(self) -> None:
         self.env.close()
+
+
+def _version(package: str) -> str | None:
+    try:
+        return importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return None
 
 
 PROGRESS_FIELDS = [

@@ -48,9 +48,11 @@ class _Worlds:
             self.rngs.append(np.random.default_rng(spec.seed + 7919))
         self.team = specs[0].team if specs else 0
         self.timesteps = []
+        self.returns = np.zeros(len(self.envs))
 
     def reset(self, stage: Stage) -> dict[str, np.ndarray]:
         self.timesteps = [self._reset(i, stage) for i in range(len(self.envs))]
+        self.returns[:] = 0.0
         return self._stack(self.timesteps)
 
     def _reset(self, i: int, stage: Stage):
@@ -67,11 +69,20 @@ class _Worlds:
         for i, env in enumerate(self.envs):
             ts = env.step(actions[i * n : (i + 1) * n])
             rewards[i] = ts.reward
+            self.returns[i] += ts.reward
             if ts.last():
                 task = env.task
                 dones[i] = True
                 timeouts[i] = task.outcome == "timeout"
-                finished.append({"outcome": task.outcome, "steps": task.step_count, **task.episode_terms})
+                finished.append(
+                    {
+                        "outcome": task.outcome,
+                        "steps": task.step_count,
+                        "return": float(self.returns[i]),
+                        **task.episode_terms,
+                    }
+                )
+                self.returns[i] = 0.0
                 ts = self._reset(i, stage)
             self.timesteps[i] = ts
         out = self._stack(self.timesteps)
@@ -154,6 +165,7 @@ class PursuitVecEnv(VecEnv):
         self.overrides.setdefault("episode_steps", max_episode_steps)
         self.seed = seed
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
+        self._finished: list[dict] = []
         self._builds = 0
         self._workers: list[tuple[Any, Any]] = []
         self._local: _Worlds | None = None
@@ -228,7 +240,7 @@ class PursuitVecEnv(VecEnv):
         self.episode_length_buf += 1
         self.episode_length_buf[dones] = 0
         extras: dict[str, Any] = {"time_outs": time_outs, "log": self._episode_log(finished)}
-        self.finished_episodes = finished
+        self._finished += finished
 
         if finished and self.curriculum.record([ep["outcome"] == "capture" for ep in finished]):
             extras["log"]["Curriculum/advanced"] = torch.tensor([1.0])
@@ -242,6 +254,11 @@ class PursuitVecEnv(VecEnv):
                 extras["time_outs"] = time_outs
         self._obs = obs
         return obs, rewards, dones.to(torch.long), extras
+
+    def pop_finished(self) -> list[dict]:
+        """The episodes that ended since the last call (outcome, steps, return, reward terms)."""
+        out, self._finished = self._finished, []
+        return out
 
     def _episode_log(self, finished: list[dict]) -> dict[str, torch.Tensor]:
         log: dict[str, torch.Tensor] = {

@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # One-time (idempotent) set-up: system libraries, a virtual environment, the package.
-#   bash scripts/setup.sh        -> .venv with psto_mj installed (editable) and its dev tools
+#   bash scripts/setup.sh                    -> .venv with the locked, tested package set
+#   PSTO_UNLOCKED=1 bash scripts/setup.sh    -> the newest releases pyproject.toml allows instead
+#   PSTO_VENV=DIR bash scripts/setup.sh      -> the environment in DIR instead of .venv
 set -euo pipefail
 cd "$(dirname "$0")/.."
+VENV=${PSTO_VENV:-.venv}
 
 # Headless rendering needs Mesa's OSMesa (EGL through Mesa works too).
 if ! ldconfig -p 2>/dev/null | grep -q libOSMesa; then
@@ -15,13 +18,25 @@ if ! ldconfig -p 2>/dev/null | grep -q libOSMesa; then
 fi
 
 PY=${PYTHON:-python3}
-if [ ! -x .venv/bin/python ]; then
-  echo "[setup] creating .venv with $($PY --version)"
-  $PY -m venv .venv
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "[setup] creating $VENV with $($PY --version)"
+  $PY -m venv "$VENV"
 fi
-. .venv/bin/activate
+. "$VENV/bin/activate"
 python -m pip install -q --upgrade pip
-# The CPU build of torch, pinned: an unpinned torch pulls a multi-GB CUDA build.
-python -m pip install -q "torch==2.13.0"
-python -m pip install -q -e ".[dev]"
-echo "[setup] ready: $(python -c 'import psto_mj, mujoco, torch; print("psto_mj", psto_mj.__version__, "| mujoco", mujoco.__version__, "| torch", torch.__version__)')"
+if [ "${PSTO_UNLOCKED:-0}" = 1 ]; then
+  echo "[setup] PSTO_UNLOCKED=1: newest releases within pyproject.toml's ranges (not the tested set)"
+  # The CPU build of torch, pinned: an unpinned torch pulls a multi-GB CUDA build.
+  python -m pip install -q "torch==2.13.0"
+  python -m pip install -q --upgrade --upgrade-strategy eager -e ".[dev]"
+else
+  # requirements.lock pins every package the tests passed with (torch's CPU wheel included);
+  # regenerate it with scripts/lock.sh.
+  if ! python -m pip install -q -r requirements.lock; then
+    echo "[setup] could not install requirements.lock. torch==2.13.0+cpu is PyTorch's CPU wheel:" >&2
+    echo "[setup] point pip at it (PIP_FIND_LINKS=DIR, or --extra-index-url of PyTorch's CPU index)" >&2
+    exit 1
+  fi
+  python -m pip install -q --no-deps -e .
+fi
+echo "[setup] ready: $(python -c 'import psto_mj, mujoco, torch, rsl_rl, importlib.metadata as m; print("psto_mj", psto_mj.__version__, "| mujoco", mujoco.__version__, "| torch", torch.__version__, "| rsl-rl-lib", m.version("rsl-rl-lib"))')"

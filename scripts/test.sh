@@ -1,9 +1,18 @@
 #!/usr/bin/env bash
-# The README's test command: set up, lint, run the whole test suite on all cores.
+# The README's test command: set up (the locked package set), lint, run the whole suite on all cores.
+#   bash scripts/test.sh [PYTEST ARGS]        -> .venv from requirements.lock
+#   bash scripts/test.sh --latest [ARGS]      -> a throw-away environment with the newest releases
+#                                                pyproject.toml allows, to find upstream breakage first
 set -euo pipefail
 cd "$(dirname "$0")/.."
+if [ "${1:-}" = "--latest" ]; then
+  shift
+  export PSTO_UNLOCKED=1 PSTO_VENV="${PSTO_VENV:-$(mktemp -d)/venv}"
+  echo "[test] --latest: unlocked environment in $PSTO_VENV (removed afterwards)"
+  trap 'rm -rf "$(dirname "$PSTO_VENV")"' EXIT
+fi
 bash scripts/setup.sh
-. .venv/bin/activate
+. "${PSTO_VENV:-.venv}/bin/activate"
 ruff check .
 ruff format --check .
 set +e

@@ -112,6 +112,10 @@ def test_smoke_run_writes_everything_and_resumes(tmp_path):
     # Pretend the curriculum had advanced, then resume: stage, iteration and optimiser carry on.
     ckpt["curriculum"]["stage"] = 1
     torch.save(ckpt, out / "latest.pt")
+    # A run killed after writing iteration 2's row but before its checkpoint: the row is dropped
+    # on resume, so every iteration appears once.
+    with open(out / "progress.csv", "a") as f:
+        f.write("2" + ",0" * 14 + "\n")
     r = run_cli(
         *("--resume", str(out), "--iterations", "3", "--workers", "0", "--quiet"),
         *("--set", "schedule=fixed", "--set", "learning_rate=5e-5"),
@@ -154,6 +158,26 @@ def test_bad_inputs_get_clear_errors(tmp_path):
         make_config("nope")
     with pytest.raises(ValueError, match="schedule must be 'adaptive' or 'fixed', got 'cosine'"):
         make_config("smoke", schedule="cosine")
+
+
+def test_an_incompatible_rsl_rl_is_named_not_blamed_on_the_weights(monkeypatch):
+    """rsl-rl 5 -> 6 changed a signature under the actor; the error names versions and the fix."""
+    import importlib.metadata
+
+    from rsl_rl.modules import distribution
+
+    from psto_mj.policies.learned import LibraryMismatchError, shipped_policy_path
+
+    def old_signature(self, output_dim):  # a BetaDistribution without action_range
+        raise AssertionError("not reached")
+
+    monkeypatch.setattr(distribution.BetaDistribution, "__init__", old_signature)
+    with pytest.raises(LibraryMismatchError) as info:
+        LearnedPolicy(shipped_policy_path())
+    message = str(info.value)
+    assert f"rsl-rl-lib {importlib.metadata.version('rsl-rl-lib')}" in message
+    assert "tested with rsl-rl-lib 6." in message and "bash scripts/setup.sh" in message
+    assert "do not fit the actor architecture" not in message
 
 
 def test_learning_rate_schedule_reaches_rsl_rl():
