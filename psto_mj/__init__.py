@@ -9,7 +9,7 @@ controllers (:mod:`psto_mj.controllers`) -> rotor actuators. Training
 
 import os as _os
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 
 def _default_gl_backend() -> None:
