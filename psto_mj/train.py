@@ -525,7 +525,8 @@ class _Run:
             "learn_s": round(learn, 3),
             "samples_per_s": self.cfg.steps_per_env * self.cfg.num_envs / max(collect + learn, 1e-9),
             "value_loss": loss.get("value", float("nan")),
-            "entropy": loss.get("entropy", float("nan")),
+            # rsl-rl 6 reports the entropy *loss* (-entropy); the column keeps the entropy itself.
+            "entropy": -loss.get("entropy", float("nan")),
             "learning_rate": self.runner.alg.learning_rate,
         }
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Regenerate requirements.lock, the exact package set the tests pass with, from pyproject.toml.
 #   bash scripts/lock.sh            -> requirements.lock (commit it with the change that needs it)
-# The torch pin is the CPU wheel (scripts/lock-constraints.txt); uv finds it where pip's
+# The torch pin is the CPU wheel (scripts/torch-cpu.txt); uv finds it where pip's
 # find-links points (PIP_FIND_LINKS), or in PyTorch's CPU wheel index.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,6 +15,6 @@ fi
 links=()
 for dir in ${PIP_FIND_LINKS:-}; do links+=(--find-links "$dir"); done
 uv pip compile pyproject.toml --extra dev --python-version 3.11 "${links[@]}" \
-  --constraints scripts/lock-constraints.txt --no-emit-find-links \
+  --constraints scripts/torch-cpu.txt --no-emit-find-links \
   --custom-compile-command "bash scripts/lock.sh" -o requirements.lock
 echo "[lock] requirements.lock: $(grep -c '==' requirements.lock) packages"

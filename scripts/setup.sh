@@ -26,9 +26,8 @@ fi
 python -m pip install -q --upgrade pip
 if [ "${PSTO_UNLOCKED:-0}" = 1 ]; then
   echo "[setup] PSTO_UNLOCKED=1: newest releases within pyproject.toml's ranges (not the tested set)"
-  # The CPU build of torch, pinned: an unpinned torch pulls a multi-GB CUDA build.
-  python -m pip install -q "torch==2.13.0"
-  python -m pip install -q --upgrade --upgrade-strategy eager -e ".[dev]"
+  # Everything upgraded but torch, held at its CPU build (scripts/torch-cpu.txt).
+  python -m pip install -q --upgrade --upgrade-strategy eager -c scripts/torch-cpu.txt -e ".[dev]"
 else
   # requirements.lock pins every package the tests passed with (torch's CPU wheel included);
   # regenerate it with scripts/lock.sh.
