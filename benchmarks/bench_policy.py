@@ -19,8 +19,8 @@ import warnings
 import numpy as np
 import torch
 
+from psto_mj.perception.psto import encode
 from psto_mj.policies.learned import LearnedPolicy, shipped_policy_path
-from psto_mj.psto import encode
 
 
 def median_ms(fn, repeats: int) -> tuple[float, float]:

@@ -57,7 +57,7 @@ def main() -> None:
 
     from numba import njit
 
-    from psto_mj.psto import PSTOConfig, encode, encode_batch, extrapolate_constant_velocity
+    from psto_mj.perception.psto import PSTOConfig, encode, encode_batch, extrapolate_constant_velocity
 
     @njit(cache=False)
     def floor_pass(pts):

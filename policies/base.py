@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from psto_mj.geometry import yaw_from_quat
-from psto_mj.psto import PSTOConfig
+from psto_mj.perception.psto import PSTOConfig
 from psto_mj.tasks.config import TaskConfig
 
 DRONE_MASK_RADIUS = 0.6

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from psto_mj.fields import eta_for_unit_force, repulsion, tangent, wall_clearance
+from psto_mj.control.fields import eta_for_unit_force, repulsion, tangent, wall_clearance
 from psto_mj.geometry import unit
 from psto_mj.policies.base import Controller, PursuerView, pursuer_views, world_to_heading
 from psto_mj.tasks.config import TaskConfig

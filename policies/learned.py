@@ -19,10 +19,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from psto_mj.perception.psto import PSTOConfig
 from psto_mj.policies.actor import PSTOActor, actor_obs_example
 from psto_mj.policies.base import Controller
 from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError, library_mismatch
-from psto_mj.psto import PSTOConfig
 
 CHECKPOINT_FORMAT = "psto_mj.checkpoint"
 ONNX_METADATA_KEY = "psto_mj"

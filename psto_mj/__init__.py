@@ -2,8 +2,8 @@
 
 Data flow: ``models/quadrotor.xml`` -> entities and arena (:mod:`psto_mj.tasks`) -> the
 composer pursuit task -> sensors (LiDAR, radio link) -> the PSTO encoder
-(:mod:`psto_mj.psto`) -> a policy (:mod:`psto_mj.policies`) -> cascaded flight
-controllers (:mod:`psto_mj.controllers`) -> rotor actuators. Training
+(:mod:`psto_mj.perception.psto`) -> a policy (:mod:`psto_mj.policies`) -> cascaded flight
+controllers (:mod:`psto_mj.control.controllers`) -> rotor actuators. Training
 (:mod:`psto_mj.train`) and the log replay (:mod:`psto_mj.sim2real`) share that encoder.
 """
 

@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 
 from psto_mj.cli import fail
-from psto_mj.metrics import ConditionMetrics, aggregate
-from psto_mj.paper_results import paper_column, paper_value
+from psto_mj.evaluation.metrics import ConditionMetrics, aggregate
+from psto_mj.evaluation.paper import paper_column, paper_value
 
 CSV_COLUMNS = [
     *("controller", "speed", "obstacles", "team_size", "episodes", "success_rate", "sr_ci_low"),
@@ -116,8 +116,8 @@ def _init_worker(learned: bool) -> None:
 
 
 def _run_job(job: _Job) -> list[EpisodeRecord]:
+    from psto_mj.evaluation.rollout import run_episode
     from psto_mj.policies import make_controller
-    from psto_mj.rollout import run_episode
     from psto_mj.tasks import make_config, make_env
 
     cond, spec = job.condition, job.controller

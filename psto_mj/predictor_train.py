@@ -33,10 +33,9 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from psto_mj.evaluation.rollout import run_episode
 from psto_mj.geometry import yaw_from_quat
-from psto_mj.policies import make_controller
-from psto_mj.policies.base import Controller
-from psto_mj.predictor import (
+from psto_mj.perception.predictor import (
     FORMAT_VERSION,
     N_FEATURES,
     ConstantVelocityPredictor,
@@ -44,7 +43,8 @@ from psto_mj.predictor import (
     lstm_decode,
     lstm_features,
 )
-from psto_mj.rollout import run_episode
+from psto_mj.policies import make_controller
+from psto_mj.policies.base import Controller
 from psto_mj.tasks import make_env
 from psto_mj.tasks.config import TaskConfig
 
@@ -64,7 +64,8 @@ DISP_SCALE = 0.2
 class EvaderLSTM(nn.Module):
     """The predictor network: one LSTM layer over per-step features, an MLP head giving
     ``horizon`` planar displacements (as a correction to constant velocity, see
-    :func:`psto_mj.predictor.lstm_decode`). :class:`psto_mj.predictor.LSTMPredictor` runs these
+    :func:`psto_mj.perception.predictor.lstm_decode`).
+    :class:`psto_mj.perception.predictor.LSTMPredictor` runs these
     weights with numpy."""
 
     def __init__(self, hidden: int = 64, horizon: int = 10, head_hidden: int = 64) -> None:
@@ -104,7 +105,7 @@ class EvaderLSTM(nn.Module):
     @classmethod
     def from_npz(cls, path: str | Path) -> EvaderLSTM:
         """The torch module of a weight file (for tests and fine-tuning)."""
-        from psto_mj.predictor import load_weights
+        from psto_mj.perception.predictor import load_weights
 
         arrays, meta = load_weights(path)
         model = cls(int(meta["hidden"]), int(meta["horizon"]), int(arrays["head.0.weight"].shape[0]))

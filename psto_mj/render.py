@@ -208,14 +208,14 @@ def render_episode(
     """Run one episode and write it as an MP4 (and optionally a rerun ``.rrd``); returns the result."""
     from tqdm import tqdm
 
-    from psto_mj.rollout import run_episode
+    from psto_mj.evaluation.rollout import run_episode
 
     renderer = EpisodeRenderer(env, camera, width, height)
     fps = int(round(1.0 / env.task.config.control_dt))
     writer = VideoWriter(out, fps)
     recorder = None
     if rrd is not None:
-        from psto_mj.viz import EpisodeRerun
+        from psto_mj.viz.recording import EpisodeRerun
 
         recorder = EpisodeRerun(rrd, env.task)
     bar = tqdm(

@@ -41,7 +41,6 @@ import torch  # noqa: E402
 from rsl_rl.algorithms import PPO  # noqa: E402
 from rsl_rl.runners import OnPolicyRunner  # noqa: E402
 
-from psto_mj.curriculum import DEFAULT_STAGES, Curriculum, Stage
 from psto_mj.policies.compat import library_mismatch, raised_in
 from psto_mj.policies.learned import (
     CHECKPOINT_FORMAT,
@@ -52,6 +51,7 @@ from psto_mj.policies.learned import (
     save_checkpoint,
 )
 from psto_mj.tasks.config import TaskConfig, apply_overrides, config_to_dict
+from psto_mj.training.curriculum import DEFAULT_STAGES, Curriculum, Stage
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,7 @@ class TrainConfig:
     task: dict = field(default_factory=lambda: {"randomization": {"enabled": True}})
     """TaskConfig overrides for training (domain randomisation on)."""
     bc_controller: str = "angelani"
-    """Heuristic cloned into the actor before PPO (see psto_mj.pretrain); "" to start from scratch."""
+    """Heuristic cloned into the actor before PPO (psto_mj.training.warm_start); "" for none."""
     bc_episodes: int = 300
     """Demonstration episodes for the warm start (0: no warm start)."""
     bc_epochs: int = 8
@@ -333,7 +333,7 @@ class _Run:
     def __init__(
         self, cfg: TrainConfig, out: Path | None, resume: dict[str, Any] | None, quiet: bool
     ) -> None:
-        from psto_mj.vecenv import PursuitVecEnv
+        from psto_mj.training.vecenv import PursuitVecEnv
 
         self.cfg, self.out, self.quiet = cfg, out, quiet
         rank = int(os.environ.get("RANK", "0"))
@@ -404,7 +404,7 @@ class _Run:
 
     def warm_start(self) -> None:
         """Clone ``bc_controller`` into the actor (and fit the critic) before the first PPO iteration."""
-        from psto_mj.pretrain import clone, collect
+        from psto_mj.training.warm_start import clone, collect
 
         cfg = self.cfg
         t0 = time.time()

@@ -16,7 +16,7 @@ import csv
 from collections import defaultdict
 from pathlib import Path
 
-from psto_mj.paper_results import paper_column, paper_value
+from psto_mj.evaluation.paper import paper_column, paper_value
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:

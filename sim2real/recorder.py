@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from psto_mj.cli import add_env_arguments, fail
-from psto_mj.rollout import EpisodeResult, run_episode
+from psto_mj.evaluation.rollout import EpisodeResult, run_episode
 from psto_mj.sim2real.logio import LogWriter
 from psto_mj.tasks.lidar import LIDAR_OFFSET
 
@@ -189,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     env = make_env(config=config, seed=args.seed)
     viz = None
     if args.rrd:
-        from psto_mj.viz import EpisodeRerun
+        from psto_mj.viz.recording import EpisodeRerun
 
         viz = EpisodeRerun(args.rrd, env.task)
     try:

@@ -12,11 +12,13 @@ Per policy-rate frame (:mod:`psto_mj.sim2real.frames` says how the log is aligne
    ideal link (use it for logs the recorder wrote from an ideal-link episode);
 2. the virtual circular boundary (the paper's 9 m wall) is cast with the simulated LiDAR's ray pattern
    (:func:`psto_mj.tasks.lidar.grid_pattern`) rotated by the drone's attitude, against the arena's wall
-   polygon (:func:`psto_mj.boundary.cast_boundary`, without floor: a real cloud has the real floor), and
+   polygon (:func:`psto_mj.perception.boundary.cast_boundary`, without floor: a real cloud has the
+   real floor), and
    the hits are added to the cloud as artificial points, so the wall looks as in simulation;
-3. :class:`psto_mj.pipeline.IntentEncoder` (effective evader position, predictor, teammate
-   extrapolation, :func:`psto_mj.psto.encode_batch`) makes the PSTO, :func:`psto_mj.pipeline.proprio_vector`
-   the proprioception (its previous action is the replay's own previous command), and the policy acts.
+3. :class:`psto_mj.perception.pipeline.IntentEncoder` (effective evader position, predictor, teammate
+   extrapolation, :func:`psto_mj.perception.psto.encode_batch`) makes the PSTO,
+   :func:`psto_mj.perception.pipeline.proprio_vector` the proprioception (its previous action is the
+   replay's own previous command), and the policy acts.
 
 World positions are moved into the arena frame (arena centre at the origin) first, as the simulator's
 arena is centred on its world origin (the LSTM predictor's features assume that). The replay adds no
@@ -39,11 +41,11 @@ from typing import Any
 
 import numpy as np
 
-from psto_mj.boundary import cast_boundary
 from psto_mj.comms import LinkConfig, SharedStateEstimator, TrackerConfig
-from psto_mj.controllers import clip_speed
+from psto_mj.control.controllers import clip_speed
 from psto_mj.geometry import quat_to_mat
-from psto_mj.pipeline import IntentEncoder, proprio_vector
+from psto_mj.perception.boundary import cast_boundary
+from psto_mj.perception.pipeline import IntentEncoder, proprio_vector
 from psto_mj.sim2real.frames import Frame, FrameConfig, FrameStream
 from psto_mj.sim2real.logio import FlightLog, LogFormatError, open_log
 from psto_mj.tasks.config import ArenaConfig, TaskConfig
@@ -211,7 +213,7 @@ def replay_log(
     }
     viz = None
     if rrd is not None:
-        from psto_mj.viz import ReplayRerun
+        from psto_mj.viz.recording import ReplayRerun
 
         viz = ReplayRerun(rrd, frames.pursuers, frames.evader, psto_cfg, arena)
     from tqdm import tqdm

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from psto_mj.comms import LinkConfig, TrackerConfig
-from psto_mj.controllers import ControllerConfig
-from psto_mj.psto import PSTOConfig
+from psto_mj.control.controllers import ControllerConfig
+from psto_mj.perception.psto import PSTOConfig
 from psto_mj.tasks.lidar import LidarConfig
 
 MAX_PURSUERS = 4

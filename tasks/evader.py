@@ -26,7 +26,7 @@ import math
 import numba
 import numpy as np
 
-from psto_mj.fields import box_clearance_dirs, eta_for_unit_force, repulsion, wall_clearance
+from psto_mj.control.fields import box_clearance_dirs, eta_for_unit_force, repulsion, wall_clearance
 from psto_mj.tasks.config import EvaderConfig
 
 MODES = ("wander", "slip", "flee", "slide")

@@ -22,7 +22,7 @@ import mujoco
 import numba
 import numpy as np
 
-from psto_mj.controllers import CascadedController, _gather_step_scatter
+from psto_mj.control.controllers import CascadedController, _gather_step_scatter
 
 
 def _load_mujoco_c():

@@ -3,7 +3,7 @@
 Each pursuer casts a pattern of rays from its ``lidar`` site once per LiDAR frame (the policy
 rate, not every physics substep) with ``mujoco.mj_multiRay`` against obstacles and drones (its
 own body excluded), while the boundary wall and the floor are intersected analytically
-(:mod:`psto_mj.boundary`, identical geometry, a fraction of the cost). The output is what a
+(:mod:`psto_mj.perception.boundary`, identical geometry, a fraction of the cost). The output is what a
 driver publishes: an (N, 3) float32 point cloud in the sensor frame (the body axes, origin at
 the LiDAR), without the rays that returned nothing.
 
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from psto_mj.boundary import cast_boundary
+from psto_mj.perception.boundary import cast_boundary
 
 PATTERNS = ("grid", "livox")
 # Which geom groups rays see: obstacles (0) and drone collision primitives (3). The floor (1)

@@ -4,7 +4,7 @@ Pipeline per pursuer i (SPEC sections 3-6): its LiDAR cloud in the body frame; t
 observed when it is within LiDAR range and line of sight of i, and every observation is
 shared over the lossy, delayed link, where Kalman filters fuse and extrapolate it to now;
 teammates' own broadcasts go through the same link. The rest (effective evader position,
-prediction, teammate extrapolation, body frame, PSTO) is :class:`psto_mj.pipeline.IntentEncoder`,
+prediction, teammate extrapolation, body frame, PSTO) is :class:`psto_mj.perception.pipeline.IntentEncoder`,
 which the log replay and deployment run unchanged.
 """
 
@@ -15,7 +15,7 @@ import numpy as np
 
 from psto_mj.comms import SharedStateEstimator
 from psto_mj.geometry import quat_to_mat
-from psto_mj.pipeline import IntentEncoder, proprio_vector
+from psto_mj.perception.pipeline import IntentEncoder, proprio_vector
 from psto_mj.tasks.config import TaskConfig
 from psto_mj.tasks.lidar import LIDAR_OFFSET, Lidar, sensor_origin
 
@@ -139,7 +139,7 @@ class Perception:
     def proprio(
         self, state: dict[str, np.ndarray], prev_action: np.ndarray, rng: np.random.Generator
     ) -> np.ndarray:
-        """(N, 12) proprioception (see :func:`psto_mj.pipeline.proprio_vector`), with the
+        """(N, 12) proprioception (see :func:`psto_mj.perception.pipeline.proprio_vector`), with the
         randomisation's sensor noise when it is enabled."""
         n = self.n
         out = proprio_vector(state["quat"][:n], state["vel"][:n], state["omega"][:n], prev_action)

@@ -24,7 +24,7 @@ import numpy as np
 from dm_control import composer
 from dm_control.composer.observation import observable
 
-from psto_mj.controllers import CascadedController, clip_speed
+from psto_mj.control.controllers import CascadedController, clip_speed
 from psto_mj.geometry import quat_to_mat
 from psto_mj.tasks.arena import CircularArena, sample_layout
 from psto_mj.tasks.config import MAX_OBSTACLES, MAX_PURSUERS, TaskConfig

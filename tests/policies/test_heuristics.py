@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from psto_mj.geometry import yaw_quat
+from psto_mj.perception.psto import DEFAULT_CONFIG, encode
 from psto_mj.policies import make_controller
 from psto_mj.policies.base import lidar_obstacles
 from psto_mj.policies.heuristics import (
@@ -17,7 +18,6 @@ from psto_mj.policies.heuristics import (
     JanosovParams,
     JanosovPursuer,
 )
-from psto_mj.psto import DEFAULT_CONFIG, encode
 from psto_mj.tasks.config import TaskConfig
 
 V_MAX = 0.8

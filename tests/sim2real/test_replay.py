@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import scenes
 
-from psto_mj.psto import PSTOConfig, project
+from psto_mj.perception.psto import PSTOConfig, project
 from psto_mj.sim2real.replay import load_policy, main, replay_log
 from psto_mj.tasks.config import TaskConfig
 from psto_mj.tasks.lidar import LIDAR_OFFSET

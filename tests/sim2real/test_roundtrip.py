@@ -14,7 +14,7 @@ from psto_mj.sim2real.pointcloud import pointcloud2_fields
 from psto_mj.sim2real.recorder import Recording, main, record_episode
 from psto_mj.sim2real.replay import Boundary, replay_log
 from psto_mj.tasks import make_env
-from psto_mj.viz import EpisodeRerun
+from psto_mj.viz.recording import EpisodeRerun
 
 STEPS = 25
 

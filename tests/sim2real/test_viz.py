@@ -7,10 +7,10 @@ import numpy as np
 import scenes
 from rerun.chunk import RrdReader
 
+from psto_mj.evaluation.rollout import run_episode
 from psto_mj.policies.learned import LearnedPolicy
-from psto_mj.rollout import run_episode
 from psto_mj.tasks import make_env
-from psto_mj.viz import EpisodeRerun, intent_image, lidar_image
+from psto_mj.viz.recording import EpisodeRerun, intent_image, lidar_image
 
 STEPS = 4
 

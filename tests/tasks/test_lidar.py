@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from psto_mj.boundary import cast_boundary
-from psto_mj.psto import PSTOConfig, project
+from psto_mj.perception.boundary import cast_boundary
+from psto_mj.perception.psto import PSTOConfig, project
 from psto_mj.tasks import make_env
 from psto_mj.tasks.lidar import LIDAR_OFFSET, LidarConfig, LidarNoise, grid_pattern, livox_pattern
 

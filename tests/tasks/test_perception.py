@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from psto_mj.geometry import quat_to_mat, world_to_body
-from psto_mj.psto import PSTOConfig, project
+from psto_mj.perception.psto import PSTOConfig, project
 from psto_mj.tasks import make_env
 from psto_mj.tasks.lidar import LIDAR_OFFSET
 

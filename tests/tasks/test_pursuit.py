@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from psto_mj.evaluation.rollout import run_episode
 from psto_mj.policies import make_controller
-from psto_mj.rollout import run_episode
 from psto_mj.tasks import make_env
 from psto_mj.tasks.pursuit import GLOBAL_STATE_DIM
 

@@ -27,7 +27,7 @@ import numpy as np
 import rerun as rr
 
 from psto_mj.geometry import quat_to_mat
-from psto_mj.psto import PSTOConfig
+from psto_mj.perception.psto import PSTOConfig
 
 __all__ = ["EpisodeRerun", "ReplayRerun", "intent_image", "lidar_image"]
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from psto_mj.psto import PSTOConfig, encode, encode_batch, extrapolate_constant_velocity, project
+from psto_mj.perception.psto import PSTOConfig, encode, encode_batch, extrapolate_constant_velocity, project
 
 CFG = PSTOConfig()
 

@@ -13,8 +13,8 @@ import numpy as np
 
 from psto_mj.comms import SharedEstimate
 from psto_mj.geometry import world_to_body
-from psto_mj.predictor import make_predictor
-from psto_mj.psto import PSTOConfig, encode_batch, extrapolate_constant_velocity
+from psto_mj.perception.predictor import make_predictor
+from psto_mj.perception.psto import PSTOConfig, encode_batch, extrapolate_constant_velocity
 
 
 class IntentEncoder:
@@ -23,7 +23,7 @@ class IntentEncoder:
     Args:
         num_pursuers: team size N.
         psto: encoder configuration (``horizon`` and ``step_dt`` set the predictions).
-        predictor: evader predictor name (see :func:`psto_mj.predictor.make_predictor`).
+        predictor: evader predictor name (see :func:`psto_mj.perception.predictor.make_predictor`).
     """
 
     def __init__(self, num_pursuers: int, psto: PSTOConfig, predictor: str = "cv") -> None:

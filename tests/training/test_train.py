@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 import torch
 
-from psto_mj.curriculum import Curriculum, Stage
 from psto_mj.policies.learned import LearnedPolicy, PolicyLoadError
 from psto_mj.tasks.pursuit import GLOBAL_STATE_DIM
 from psto_mj.train import config_from_checkpoint, load_checkpoint, make_config, parse_settings
-from psto_mj.vecenv import PursuitVecEnv
+from psto_mj.training.curriculum import Curriculum, Stage
+from psto_mj.training.vecenv import PursuitVecEnv
 
 FAST = {"perception": True, "episode_steps": 40}
 

@@ -6,7 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from psto_mj.controllers import GRAVITY, AirframeParams, CascadedController, ControllerConfig, clip_speed
+from psto_mj.control.controllers import (
+    GRAVITY,
+    AirframeParams,
+    CascadedController,
+    ControllerConfig,
+    clip_speed,
+)
 from psto_mj.tasks.quadrotor import ANGULAR_DRAG, LINEAR_DRAG, model_path
 
 MASS = AirframeParams().mass

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from psto_mj.predictor import (
+from psto_mj.perception.predictor import (
     REGENERATE,
     ConstantVelocityPredictor,
     LSTMPredictor,

@@ -27,7 +27,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from psto_mj.curriculum import Curriculum, Stage
+from psto_mj.training.curriculum import Curriculum, Stage
 
 
 @dataclass

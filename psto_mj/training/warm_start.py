@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from psto_mj.curriculum import Stage
+from psto_mj.training.curriculum import Stage
 
 
 @dataclass
@@ -37,9 +37,9 @@ class Demonstrations:
 
 def _collect_episode(args: tuple) -> dict[str, Any]:
     controller, stage, overrides, seed, gamma = args
-    from psto_mj.controllers import clip_speed
+    from psto_mj.control.controllers import clip_speed
+    from psto_mj.evaluation.rollout import run_episode
     from psto_mj.policies import make_controller
-    from psto_mj.rollout import run_episode
     from psto_mj.tasks import make_env
 
     env = _ENVS.get(stage.team_size)

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import pytest
 
-from psto_mj.metrics import aggregate, wilson_interval
-from psto_mj.paper_results import TABLE_I, paper_column, paper_value
+from psto_mj.evaluation.metrics import aggregate, wilson_interval
+from psto_mj.evaluation.paper import TABLE_I, paper_column, paper_value
 
 
 @dataclass
