@@ -1,14 +1,61 @@
-"""Command-line pieces shared by render, evaluate and the recorder: flags and clear errors."""
+"""Command-line pieces shared by every ``python -m psto_mj...`` tool: flags and clear errors.
+
+- :func:`fail`: a usage error, exit status 2, no traceback;
+- :func:`parse_assignments`: ``KEY=VALUE`` flags (``--set``, ``--override``), values as JSON;
+- :func:`flag_error`: a config error re-worded to name the flag that set the bad field;
+- :func:`add_env_arguments` / :func:`env_from_args`: the flags that pick a controller and an
+  episode's conditions (render, the recorder).
+"""
 
 from __future__ import annotations
 
 import argparse
-from typing import NoReturn
+import json
+from collections.abc import Iterable, Mapping
+from typing import Any, NoReturn
 
 
 def fail(parser: argparse.ArgumentParser, message: str) -> NoReturn:
     """Print ``message`` as a usage error (no traceback) and exit with status 2."""
     parser.error(message)
+
+
+def parse_value(text: str) -> Any:
+    """A flag value as JSON (numbers, booleans, lists, objects), else the bare string."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text  # a bare word, e.g. schedule=fixed or predictor=lstm
+
+
+def parse_assignments(items: Iterable[str], flag: str, keys: Iterable[str] | None = None) -> dict[str, Any]:
+    """``["key=value", ...]`` as a dict (values by :func:`parse_value`).
+
+    Raises ``ValueError`` naming ``flag`` for an item without ``=`` or, when ``keys`` is given,
+    with a key outside it (the message lists the allowed keys).
+    """
+    allowed = sorted(keys) if keys is not None else None
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"{flag} {item!r}: expected KEY=VALUE")
+        if allowed is not None and key not in allowed:
+            raise ValueError(f"{flag} {item!r}: expected KEY=VALUE with KEY one of {', '.join(allowed)}")
+        out[key] = parse_value(text.strip())
+    return out
+
+
+def flag_error(err: Exception, owner: str, flags: Mapping[str, str], default: str | None = None) -> str:
+    """``err``'s message prefixed with the flag that set the field it names.
+
+    ``flags`` maps ``owner``'s field names to flags; config errors read
+    ``"<owner>.<field> must be ..."`` (:mod:`psto_mj.validation`).
+    """
+    text = str(err)
+    flag = next((f for field, f in flags.items() if f"{owner}.{field} " in text), default)
+    return f"{flag}: {text}" if flag else text
 
 
 def add_env_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,18 +70,19 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+ENV_FLAGS = {"num_pursuers": "--pursuers", "num_obstacles": "--obstacles", "evader_speed": "--evader-speed"}
+"""TaskConfig fields set by :func:`add_env_arguments`' flags."""
+
+
 def env_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace):
     """Build (env, controller) from parsed flags; invalid values exit with a message naming them."""
     from psto_mj.policies import make_controller
     from psto_mj.tasks import make_config, make_env
 
-    flags = {"num_pursuers": "--pursuers", "num_obstacles": "--obstacles", "evader_speed": "--evader-speed"}
     try:
         config = make_config(args.pursuers, args.obstacles, args.evader_speed)
     except ValueError as err:
-        text = str(err)
-        flag = next((f for k, f in flags.items() if f"TaskConfig.{k} " in text), None)
-        fail(parser, f"{flag}: {text}" if flag else text)
+        fail(parser, flag_error(err, "TaskConfig", ENV_FLAGS))
     try:
         controller = make_controller(args.controller)
     except (ValueError, FileNotFoundError) as err:
