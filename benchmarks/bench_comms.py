@@ -48,13 +48,13 @@ def _run(n, steps, observers, seed, warmup, record: bool):
         est.step((i + 1) * DT, own[i], evader[i], mask[i])
     batches = []
     if record:  # same seed, so the same batches the timed run fused
-        update = est.bank._update
+        update = est.bank.update_unchecked
 
         def recording(ids, s, z):
             batches.append((ids.copy(), s.copy(), z.copy()))
             return update(ids, s, z)
 
-        est.bank._update = recording
+        est.bank.update_unchecked = recording  # the estimator fuses through this method
     times = np.empty(steps)
     clock = time.perf_counter_ns
     gc.disable()
@@ -98,8 +98,8 @@ def _time_filters(batches, num_tracks, t_start, cfg: TrackerConfig):
         return [kf.x[:3] + (t - st) * kf.x[3:] for kf, st in zip(kfs, stamp, strict=True) if st > -np.inf]
 
     def bank_step(ids, s, z, t):
-        bank._update(ids, s, z)
-        return bank._predict(t)
+        bank.update_unchecked(ids, s, z)
+        return bank.extrapolate(t)
 
     clock = time.perf_counter_ns
     medians = []

@@ -5,11 +5,11 @@
 Two configurations of the composer pursuit task (4 pursuers + evader, 9 obstacles):
 
 - ``flight``: perception off (no LiDAR, link or PSTO); the floor is ``substeps`` raw
-  ``mujoco.mj_step`` calls on the same model and state. The target (issue 2): composer +
+  ``mujoco.mj_step`` calls on the same model and state. The target: composer +
   controllers + evader + rewards cost at most 1.5x that floor.
 - ``full``: LiDAR, radio link, Kalman filters, prediction and PSTO on; the floor adds the bare
   ray casts (``mj_multiRay`` of every pursuer's pattern against all geoms, the wall included).
-  Target (issue 3): at most 1.5x.
+  Target: at most 1.5x.
 
 The process pins itself to one core, so the figures are single-core. Environment and floor are
 timed in alternating blocks; the table gives medians over blocks (the ratio is the median of the
@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from psto_mj.tasks import make_env
-from psto_mj.tasks.lidar import LIDAR_OFFSET
+from psto_mj.tasks.lidar import lidar_origins
 
 
 def _time_env(env, steps: int, rng: np.random.Generator) -> float:
@@ -74,7 +74,7 @@ def _ray_floor(env, steps: int) -> float:
     for _ in range(steps):
         for body in lidar.body_ids:
             rot = data.xmat[body].reshape(3, 3)
-            origin = data.xpos[body] + rot @ LIDAR_OFFSET
+            origin = lidar_origins(data.xpos[body], rot)
             vec = (dirs @ rot.T).ravel()
             mujoco.mj_multiRay(
                 model, data, origin, vec, None, 1, int(body), geomid, dist, None, len(dirs), 10.0

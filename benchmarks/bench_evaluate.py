@@ -3,7 +3,7 @@
     python benchmarks/bench_evaluate.py [--episodes 60] [--workers 2] [--controller janosov]
         [--pursuers 2] [--obstacles 3] [--speed 1.2]
 
-Both measurements run the same seeded episodes through :func:`psto_mj.evaluate.run_grid`.
+Both measurements run the same seeded episodes through :func:`psto_mj.evaluation.grid.run_grid`.
 The 1-worker run is in-process after a warm-up episode (imports and numba compilation
 done); the N-worker run includes starting its processes, which is what a user waits for.
 Prints a markdown table row.
@@ -28,7 +28,7 @@ def _parse() -> argparse.Namespace:
 
 def main() -> None:
     args = _parse()
-    from psto_mj.evaluate import Condition, ControllerSpec, run_grid
+    from psto_mj.evaluation.grid import Condition, ControllerSpec, run_grid
 
     spec = [ControllerSpec(args.controller, args.controller)]
     cond = [Condition(args.speed, args.obstacles, args.pursuers)]

@@ -17,7 +17,8 @@ import time
 
 import torch
 
-from psto_mj.train import _Run, make_config
+from psto_mj.training.config import make_config
+from psto_mj.training.runner import TrainingRun
 
 
 def main() -> None:
@@ -32,7 +33,7 @@ def main() -> None:
     cfg = make_config(
         "default", num_envs=args.num_envs, workers=args.workers, steps_per_env=args.steps, bc_episodes=0
     )
-    run = _Run(cfg, None, None, quiet=True)
+    run = TrainingRun(cfg, None, quiet=True)
     alg, env = run.runner.alg, run.env
     obs = env.get_observations()
     collect, learn = [], []

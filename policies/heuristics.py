@@ -1,6 +1,6 @@
 """Heuristic pursuers: APF (Khatib), Angelani (collective predation), Janosov (group chasing).
 
-Formulations follow shared/BASELINES.md (public implementations of the three papers, scaled
+Formulations as in docs/baselines.md (public implementations of the three papers, scaled
 to a 9 m arena, 1.4 m capture radius and 0.8 m/s pursuers); each parameter below names its
 source. All three get the same on-board information (see :mod:`psto_mj.policies.base`) and
 the same obstacle and wall repulsion (Khatib's potential on the LiDAR obstacle points), which
@@ -21,12 +21,12 @@ from psto_mj.tasks.config import TaskConfig
 
 @dataclass(frozen=True)
 class RepulsionParams:
-    """Obstacle and wall repulsion shared by the heuristics (BASELINES.md, APF section)."""
+    """Obstacle and wall repulsion shared by the heuristics (docs/baselines.md, shared repulsion)."""
 
     rho0: float = 2.0
-    """Influence distance, m (BASELINES: rho0 ~ 2 m)."""
+    """Influence distance, m (about 2 m in the APF literature)."""
     rho_unit: float = 0.7
-    """Clearance of unit force, m (BASELINES: |F_r| = 1 at 0.7 m, eta ~ 0.53 m^3)."""
+    """Clearance of unit force, m (|F_r| = 1 at 0.7 m, eta ~ 0.53 m^3)."""
     body_radius: float = 0.32
     """Clearance is measured from this radius (rotor tips), m."""
 
@@ -79,14 +79,14 @@ class _Heuristic(Controller):
 
 @dataclass(frozen=True)
 class APFParams:
-    """Khatib-style APF pursuer (BASELINES.md, "APF pursuer")."""
+    """Khatib-style APF pursuer (docs/baselines.md, "APF pursuer")."""
 
     spacing_radius: float = 6.0
     """d_s: teammates within it interact, m."""
     spacing_offset: float = 0.8
     """offset of the spacing law, m."""
     spacing_lambda: float = 1.0
-    """lambda of the spacing law; its zero is at offset + 2 lambda = 2.8 m (BASELINES d* ~ 2.8 m)."""
+    """lambda of the spacing law; its zero is at offset + 2 lambda = 2.8 m (the spacing d* ~ 2.8 m)."""
     repulsion: RepulsionParams = field(default_factory=RepulsionParams)
 
 
@@ -125,7 +125,7 @@ class APFPursuer(_Heuristic):
 
 @dataclass(frozen=True)
 class AngelaniParams:
-    """Angelani's collective predation, holonomic reading (BASELINES.md)."""
+    """Angelani's collective predation, holonomic reading (docs/baselines.md)."""
 
     r_rep: float = 6.0
     """Teammates within it repel, m (scaled suggestion ~6 m)."""
@@ -174,7 +174,7 @@ class AngelaniPursuer(_Heuristic):
 
 @dataclass(frozen=True)
 class JanosovParams:
-    """Janosov et al.'s group chasing with prediction (BASELINES.md)."""
+    """Janosov et al.'s group chasing with prediction (docs/baselines.md)."""
 
     tau_max: float = 5.0
     """Prediction horizon cap, s."""

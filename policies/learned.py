@@ -12,6 +12,7 @@ import contextlib
 import io
 import json
 import warnings
+from collections.abc import Iterable
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -32,9 +33,18 @@ DEFAULT_ACTOR_CFG: dict[str, Any] = {
     "activation": "elu",
     "encoder": {"channels": [8, 16]},
 }
+ACTOR_KEYS = ("actor_cfg", "actor_state_dict", "psto", "max_speed")
+"""What every checkpoint holds: enough to rebuild the actor (:meth:`LearnedPolicy.save` writes only these)."""
 
 
-__all__ = ["LearnedPolicy", "LibraryMismatchError", "PolicyLoadError", "build_actor", "save_checkpoint"]
+__all__ = [
+    "LearnedPolicy",
+    "LibraryMismatchError",
+    "PolicyLoadError",
+    "build_actor",
+    "read_checkpoint",
+    "save_checkpoint",
+]
 
 
 def beta_distribution_cfg(max_speed: float) -> dict[str, Any]:
@@ -78,6 +88,30 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     tmp = path.with_name(path.name + ".tmp")
     torch.save(payload, tmp)
     tmp.replace(path)
+
+
+def read_checkpoint(
+    path: str | Path, required: Iterable[str] = ACTOR_KEYS, kind: str = "policy file"
+) -> dict:
+    """The payload of a checkpoint written by :func:`save_checkpoint`, validated.
+
+    Raises :class:`PolicyLoadError` when ``path`` cannot be unpickled, is not of
+    :data:`CHECKPOINT_FORMAT`, or lacks one of the ``required`` keys (``kind`` names what was
+    expected in that message, e.g. "training checkpoint").
+    """
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # torch raises many types for a damaged file
+        raise PolicyLoadError(f"{path} is not a readable checkpoint (corrupt or truncated?): {err}") from err
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        raise PolicyLoadError(
+            f"{path} is not a psto_mj checkpoint (no format={CHECKPOINT_FORMAT!r}); "
+            "pass a file written by python -m psto_mj.train or its ONNX export"
+        )
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise PolicyLoadError(f"{path} is not a psto_mj {kind}: it lacks {', '.join(missing)}")
+    return data
 
 
 def shipped_policy_path() -> Path:
@@ -128,22 +162,7 @@ class LearnedPolicy(Controller):
         return self
 
     def _load_checkpoint(self) -> None:
-        try:
-            data = torch.load(self.path, map_location="cpu", weights_only=False)
-        except Exception as err:  # torch raises many types for a damaged file
-            raise PolicyLoadError(
-                f"{self.path} is not a readable checkpoint (corrupt or truncated?): {err}"
-            ) from err
-        if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
-            raise PolicyLoadError(
-                f"{self.path} is not a psto_mj checkpoint (no format={CHECKPOINT_FORMAT!r}); "
-                "pass a file written by python -m psto_mj.train or its ONNX export"
-            )
-        missing = [k for k in ("actor_cfg", "actor_state_dict", "psto", "max_speed") if k not in data]
-        if missing:
-            raise PolicyLoadError(
-                f"{self.path} lacks {', '.join(missing)}; it was not written by psto_mj.train"
-            )
+        data = read_checkpoint(self.path, ACTOR_KEYS, "policy file")
         self.psto = PSTOConfig(**data["psto"])
         self.max_speed = float(data["max_speed"])
         self.actor_cfg = data["actor_cfg"]

@@ -3,8 +3,8 @@
 - :func:`fail`: a usage error, exit status 2, no traceback;
 - :func:`parse_assignments`: ``KEY=VALUE`` flags (``--set``, ``--override``), values as JSON;
 - :func:`flag_error`: a config error re-worded to name the flag that set the bad field;
-- :func:`add_env_arguments` / :func:`env_from_args`: the flags that pick a controller and an
-  episode's conditions (render, the recorder).
+- :func:`episode_parser`, :func:`add_env_arguments`, :func:`env_from_args`: the flags that pick
+  a controller and an episode's conditions (render, the recorder).
 """
 
 from __future__ import annotations
@@ -68,6 +68,15 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--evader-speed", type=float, default=1.0, help="evader speed in m/s, 0..2.5 (default: 1.0)"
     )
+
+
+def episode_parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """A parser with the flags of one seeded episode (controller, team, obstacles, evader speed,
+    ``--seed``), for the tools that run one (render, the recorder); callers add their outputs."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    add_env_arguments(parser)
+    parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    return parser
 
 
 ENV_FLAGS = {"num_pursuers": "--pursuers", "num_obstacles": "--obstacles", "evader_speed": "--evader-speed"}

@@ -26,30 +26,6 @@ def quat_to_mat(quat: np.ndarray) -> np.ndarray:
     return out
 
 
-def mat_to_quat(mat: np.ndarray) -> np.ndarray:
-    """Unit quaternions (..., 4), w >= 0, from rotation matrices (..., 3, 3)."""
-    m = np.asarray(mat, dtype=np.float64)
-    r00, r01, r02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
-    r10, r11, r12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
-    r20, r21, r22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
-    # Shepperd's method: each row is proportional to q, scaled by one of its components;
-    # the row with the largest diagonal term is the best conditioned.
-    rows = np.stack(
-        [
-            np.stack([1 + r00 + r11 + r22, r21 - r12, r02 - r20, r10 - r01], -1),
-            np.stack([r21 - r12, 1 + r00 - r11 - r22, r01 + r10, r02 + r20], -1),
-            np.stack([r02 - r20, r01 + r10, 1 - r00 + r11 - r22, r12 + r21], -1),
-            np.stack([r10 - r01, r02 + r20, r12 + r21, 1 - r00 - r11 + r22], -1),
-        ],
-        axis=-2,
-    )
-    diag = np.stack([rows[..., i, i] for i in range(4)], -1)
-    k = np.argmax(diag, axis=-1)
-    q = np.take_along_axis(rows, k[..., None, None], axis=-2)[..., 0, :]
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(q[..., :1] < 0, -q, q)
-
-
 def yaw_quat(yaw: np.ndarray | float) -> np.ndarray:
     """Quaternion (..., 4) of a pure rotation by ``yaw`` radians about world z."""
     yaw = np.asarray(yaw, dtype=np.float64)
@@ -73,23 +49,8 @@ def world_to_body(points: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> np.n
     return np.einsum("...ji,...kj->...ki", rot, rel)
 
 
-def body_to_world(points: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`world_to_body`: ``R p + p_i`` for body points (..., K, 3)."""
-    rot = quat_to_mat(quat)
-    return (
-        np.einsum("...ij,...kj->...ki", rot, np.asarray(points, dtype=np.float64))
-        + np.asarray(pos, dtype=np.float64)[..., None, :]
-    )
-
-
 def unit(v: np.ndarray, eps: float = 1e-9) -> np.ndarray:
     """Vectors scaled to unit length along the last axis; zero vectors stay zero."""
     v = np.asarray(v, dtype=np.float64)
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     return np.where(n > eps, v / np.maximum(n, eps), 0.0)
-
-
-def rot90(v: np.ndarray) -> np.ndarray:
-    """Planar vectors (..., 2) rotated by +90 degrees."""
-    v = np.asarray(v, dtype=np.float64)
-    return np.stack([-v[..., 1], v[..., 0]], axis=-1)

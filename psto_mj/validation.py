@@ -43,7 +43,9 @@ def _is_real(value: Any) -> bool:
 
 
 def _interval(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
-    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    left = "(" if lo_open or math.isinf(lo) else "["
+    right = ")" if hi_open or math.isinf(hi) else "]"
+    return f"{left}{lo:g}, {hi:g}{right}"
 
 
 def check_int(owner: str, name: str, value: Any, lo: int | None = None, hi: int | None = None) -> None:
@@ -73,7 +75,7 @@ def check_real(
         return
     if math.isinf(lo) and math.isinf(hi):
         fail(owner, name, "a finite number", value)
-    fail(owner, name, f"a finite number in {_interval(lo, hi, lo_open, hi_open)}", value)
+    fail(owner, name, f"a number in {_interval(lo, hi, lo_open, hi_open)}", value)
 
 
 def check_positive(owner: str, *pairs: tuple[str, Any]) -> None:
@@ -101,9 +103,15 @@ def check_interval(owner: str, name: str, value: Any, lo: float = 0.0, hi: float
         fail(owner, name, f"an interval (low, high) with {lo:g} <= low <= high{bound}", value)
 
 
-def check_vector(owner: str, name: str, value: Any, length: int, positive: bool = False) -> None:
-    """A sequence of ``length`` finite numbers (each > 0 if ``positive``)."""
+def check_vector(
+    owner: str, name: str, value: Any, length: int, positive: bool = False, nonnegative: bool = False
+) -> None:
+    """A sequence of ``length`` finite numbers (each > 0 if ``positive``, >= 0 if ``nonnegative``)."""
     ok = isinstance(value, Sequence) and len(value) == length and all(_is_real(v) for v in value)
-    if not (ok and (not positive or min(value) > 0)):
-        what = "positive numbers" if positive else "finite numbers"
+    if ok and positive:
+        ok = min(value) > 0
+    if ok and nonnegative:
+        ok = min(value) >= 0
+    if not ok:
+        what = "positive numbers" if positive else "numbers >= 0" if nonnegative else "finite numbers"
         fail(owner, name, f"{length} {what}", value)

@@ -14,7 +14,7 @@ import argparse
 import csv
 from pathlib import Path
 
-from psto_mj.train import plot_progress
+from psto_mj.training.progress import plot_progress
 
 ROOT = Path(__file__).resolve().parents[1]
 LINEAGE = (  # run directory, first iteration taken from it

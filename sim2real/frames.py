@@ -1,4 +1,4 @@
-"""Time alignment of a flight log into policy-rate frames (SPEC §10).
+"""Time alignment of a flight log into policy-rate frames (docs/log_schema.md).
 
 :func:`align` turns a :class:`~psto_mj.sim2real.logio.FlightLog` into a :class:`FrameStream`: one
 :class:`Frame` per policy step at ``rate_hz`` (10 Hz), from the first stamp at which every replayed
@@ -20,7 +20,7 @@ What a frame at time t holds, per pursuer i (the rules the replay and the record
 * **Evader observation** -- the evader topic carries the state that was shared. Pursuer i observes the
   evader at a frame when an evader message that became usable at this frame lies within
   ``evader_range`` (10 m, the LiDAR range) of i's LiDAR origin at the frame. A message observed by
-  nobody is dropped; one observed by anyone goes to every pursuer (observations are shared, SPEC §5).
+  nobody is dropped; one observed by anyone goes to every pursuer (observations are shared over the link).
   Line of sight is not checked (a log has no map): the recorder writes the evader's state only at
   steps where some pursuer saw it (range and line of sight), so a recorded episode replays the same.
 

@@ -1,36 +1,26 @@
-"""Where a flight log's raw messages come from: the MCAP record parser with damage recovery, and the sources.
+"""Where a flight log's raw messages come from: one source per storage format.
 
-:func:`_folder_source` (a rosbag2 folder) and :func:`_file_source` (a bare ``.mcap``, ``.bag`` or
-``.db3`` file) pick a :class:`_Source`: topics with :class:`TopicInfo`, the log-time range, raw payloads
-per topic, the typestore that decodes them, and ``notes`` -- one (warning class, text) per kind of
-damage, which :func:`~psto_mj.sim2real.logio.open_log` turns into warnings or, with ``strict=True``,
-errors. Nothing here warns or decodes messages into arrays; that is :mod:`psto_mj.sim2real.logio`.
-
-MCAP storage is read by the record parser in this module (:class:`_McapFile`, behind
-:class:`_McapSource`) rather than by rosbags, because rosbags refuses an MCAP without footer and aborts
-at the first damaged chunk (SPEC §10). The parser keeps every complete, CRC-valid chunk, skips damaged
-chunks, resynchronises on the next valid chunk after unparseable bytes, and reports each loss as a
-:class:`~psto_mj.sim2real.schema.LogTruncatedWarning` / :class:`~psto_mj.sim2real.schema.LogCorruptionWarning`
-note. Chunks written without a CRC (rosbags' own writer) can only be checked for structure. sqlite3
-bags and ROS 1 bags go through rosbags' AnyReader (:class:`_RosbagsSource`).
+:func:`folder_source` (a rosbag2 folder) and :func:`file_source` (a bare ``.mcap``, ``.bag`` or
+``.db3`` file) pick a :class:`LogSource`: topics with :class:`TopicInfo`, the log-time range, raw
+payloads per topic, the typestore that decodes them, and ``notes`` -- one (warning class, text) per
+kind of damage, which :func:`~psto_mj.sim2real.logio.open_log` turns into warnings or, with
+``strict=True``, errors. Nothing here warns or decodes messages into arrays; that is
+:mod:`psto_mj.sim2real.logio`. MCAP storage is read by :class:`~psto_mj.sim2real.mcap_reader.McapFile`
+(damage-tolerant), sqlite3 bags and ROS 1 bags by rosbags' AnyReader.
 """
 
 from __future__ import annotations
 
-import contextlib
-import mmap
-import struct
-import zlib
 from collections import Counter
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
-import lz4.frame
 import zstandard
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from ruamel.yaml import YAML
 
+from .mcap_reader import MCAP_MAGIC, McapFile
 from .schema import (
     LogCorruptionWarning,
     LogFormatError,
@@ -40,309 +30,6 @@ from .schema import (
     make_typestore,
 )
 
-# ================================================================================================
-# MCAP record parser (https://mcap.dev/spec): magic, then records of opcode u8, length u64 LE, body.
-# ================================================================================================
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_DATA_END = 1, 2, 3, 4, 5, 6, 0x0F
-_REC = struct.Struct("<BQ")
-_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
-_CHUNK_HEAD = struct.Struct("<QQQI")  # message start/end time, uncompressed size, uncompressed CRC32
-_MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
-_MIN_CHUNK = _CHUNK_HEAD.size + 4 + 8  # + empty compression string + records length
-
-
-class _Bad(Exception):
-    """Internal: bytes that do not form the record they claim to be."""
-
-
-def _string(buf: bytes | mmap.mmap, pos: int, end: int) -> tuple[str, int]:
-    (n,) = _U32.unpack_from(buf, pos)
-    if pos + 4 + n > end:
-        raise _Bad("string overruns its record")
-    try:
-        return bytes(buf[pos + 4 : pos + 4 + n]).decode(), pos + 4 + n
-    except UnicodeDecodeError as err:
-        raise _Bad(f"string is not UTF-8 ({err})") from None
-
-
-def _decompress(data: bytes, compression: str, size: int) -> bytes:
-    if compression == "":
-        return data
-    if compression == "zstd":
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-    if compression == "lz4":
-        return lz4.frame.decompress(data)
-    raise _Bad(f"unsupported chunk compression {compression!r}")
-
-
-def _records(buf: bytes, start: int, end: int) -> Iterator[tuple[int, int, int]]:
-    """(opcode, body start, body end) of back-to-back records that must exactly fill buf[start:end]."""
-    pos = start
-    while pos < end:
-        if pos + 9 > end:
-            raise _Bad(f"record header overruns at byte {pos}")
-        op, length = _REC.unpack_from(buf, pos)
-        if pos + 9 + length > end:
-            raise _Bad(f"record (opcode {op:#x}) overruns at byte {pos}")
-        yield op, pos + 9, pos + 9 + length
-        pos += 9 + length
-
-
-class _ChunkHead(NamedTuple):
-    """Where a chunk's compressed records are and what they must decompress to."""
-
-    crc: int
-    data_start: int
-    data_size: int
-    compression: str
-    size: int
-    records_end: int = -1  # < 0: all records; else a salvaged prefix of a chunk without CRC
-
-
-def _definition(buf: bytes | mmap.mmap, op: int, pos: int, end: int) -> tuple[int, int, tuple]:
-    """(op, id, (name, encoding, data)) of a Schema or (op, id, (topic, schema id, encoding)) of a Channel."""
-    (key,) = _U16.unpack_from(buf, pos)
-    if op == OP_SCHEMA:
-        name, p = _string(buf, pos + 2, end)
-        encoding, p = _string(buf, p, end)
-        (n,) = _U32.unpack_from(buf, p)
-        if p + 4 + n > end:
-            raise _Bad("schema data overruns its record")
-        return op, key, (name, encoding, bytes(buf[p + 4 : p + 4 + n]).decode("utf-8", "replace"))
-    (schema_id,) = _U16.unpack_from(buf, pos + 2)
-    topic, p = _string(buf, pos + 4, end)
-    encoding, _ = _string(buf, p, end)
-    return op, key, (topic, schema_id, encoding)
-
-
-def _chunk_head(mm: mmap.mmap, body: int, end: int) -> _ChunkHead | None:
-    """The chunk header at ``body`` if it is consistent with the record length, else None."""
-    if end - body < _MIN_CHUNK:
-        return None
-    t0, t1, size, crc = _CHUNK_HEAD.unpack_from(mm, body)
-    try:
-        compression, p = _string(mm, body + _CHUNK_HEAD.size, end)
-    except _Bad:
-        return None
-    if t0 > t1 or compression not in ("", "zstd", "lz4") or p + 8 > end:
-        return None
-    (data_size,) = _U64.unpack_from(mm, p)
-    return _ChunkHead(crc, p + 8, data_size, compression, size) if p + 8 + data_size == end else None
-
-
-def _unpack(mm: mmap.mmap, head: _ChunkHead) -> bytes:
-    """Decompressed chunk records, checked against the header's size and CRC (when non-zero)."""
-    try:
-        data = _decompress(
-            mm[head.data_start : head.data_start + head.data_size], head.compression, head.size
-        )
-    except Exception as err:  # the decompressors raise assorted types on damaged input
-        raise _Bad(f"does not decompress ({type(err).__name__}: {err})") from None
-    if len(data) != head.size:
-        raise _Bad(f"decompresses to {len(data)} bytes, its header says {head.size}")
-    if head.crc and zlib.crc32(data) != head.crc:
-        raise _Bad("CRC mismatch")
-    return data
-
-
-def _chunk_records(mm: mmap.mmap, head: _ChunkHead) -> tuple[list, list[tuple[int, int]], int, str | None]:
-    """Definitions, (channel id, log time) of messages, end of the parseable records, and what broke them.
-
-    Raises _Bad when the chunk does not decompress or fails its CRC.
-    """
-    data = _unpack(mm, head)
-    defs, msgs, pos = [], [], 0
-    try:
-        for op, b, e in _records(data, 0, len(data)):
-            if op in (OP_SCHEMA, OP_CHANNEL):
-                defs.append(_definition(data, op, b, e))
-            elif op == OP_MESSAGE:
-                if e - b < _MSG_HEAD.size:
-                    raise _Bad(f"message record of {e - b} bytes")
-                cid, _, log_time, _ = _MSG_HEAD.unpack_from(data, b)
-                msgs.append((cid, log_time))
-            pos = e
-    except (_Bad, struct.error) as err:
-        return defs, msgs, pos, f"its records stop parsing at byte {pos:,} of {len(data):,} ({err})"
-    return defs, msgs, pos, None
-
-
-class _McapFile:
-    """One pass over one MCAP file, made at open: definitions, verified chunks and a damage report.
-
-    Chunks are decompressed and CRC-checked here (and once more per iteration, to keep memory flat);
-    schemas and channels are taken from anywhere in the file, so a summary section can stand in for
-    definitions whose chunk was damaged.
-    """
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.schemas: dict[int, tuple[str, str, str]] = {}  # id -> (name, encoding, data)
-        self.channels: dict[int, tuple[str, int, str]] = {}  # id -> (topic, schema id, message encoding)
-        self.units: list[_ChunkHead | tuple[int, int]] = []  # good chunks, or (start, end) of a bare Message
-        self.counts: Counter[int] = Counter()
-        self.time_range = (2**63, -1)
-        self.bad_chunks: list[tuple[int, int, str]] = []  # (offset, bytes, reason)
-        self.partial_chunks: list[tuple[int, int, str]] = []  # CRC-less, damaged: (offset, kept msgs, reason)
-        self.garbage: list[tuple[int, int]] = []  # unparseable [start, end)
-        self.truncated_at: int | None = None  # end of the last good record when the footer is missing
-        self.data_end_seen = False
-        self.size = path.stat().st_size
-        if self.size == 0:
-            raise LogFormatError(f"{path}: the file is empty")
-        with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-            if mm[:8] != MCAP_MAGIC:
-                raise LogFormatError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
-            self._walk(mm)
-
-    # --- scanning ---------------------------------------------------------------------------------
-
-    def _walk(self, mm: mmap.mmap) -> None:
-        pos = good_end = 8
-        while pos + 9 <= self.size:
-            op, length = _REC.unpack_from(mm, pos)
-            end = pos + 9 + length
-            if end <= self.size and self._record(mm, op, pos, end):
-                if op == OP_FOOTER:
-                    return
-                pos = good_end = end
-                continue
-            # Not a record: the cut of a truncated file, or garbage. Resynchronise on a valid chunk.
-            nxt = self._resync(mm, pos + 1)
-            if nxt is None:
-                break
-            self.garbage.append((pos, nxt))
-            pos = nxt
-        self.truncated_at = good_end
-
-    def _resync(self, mm: mmap.mmap, start: int) -> int | None:
-        """Offset of the next chunk that parses, decompresses and passes its CRC, if any."""
-        q = start
-        while (q := mm.find(bytes([OP_CHUNK]), q, self.size - 9 - _MIN_CHUNK)) != -1:
-            (length,) = _U64.unpack_from(mm, q + 1)
-            if q + 9 + length <= self.size and (head := _chunk_head(mm, q + 9, q + 9 + length)):
-                with contextlib.suppress(_Bad):
-                    if _chunk_records(mm, head)[3] is None:
-                        return q
-            q += 1
-        return None
-
-    def _record(self, mm: mmap.mmap, op: int, pos: int, end: int) -> bool:
-        """Register one top-level record; False when it does not parse as the record it claims to be."""
-        body = pos + 9
-        try:
-            if op in (OP_SCHEMA, OP_CHANNEL):
-                self._define(_definition(mm, op, body, end))
-            elif op == OP_MESSAGE:
-                if end - body < _MSG_HEAD.size:
-                    return False
-                cid, _, log_time, _ = _MSG_HEAD.unpack_from(mm, body)
-                self._count(cid, log_time)
-                self.units.append((body, end))
-            elif op == OP_CHUNK:
-                if (head := _chunk_head(mm, body, end)) is None:
-                    return False
-                try:
-                    defs, msgs, records_end, broken = _chunk_records(mm, head)
-                    if broken and head.crc:  # CRC fine but unparseable: a writer bug, trust nothing
-                        raise _Bad(broken)
-                except _Bad as err:  # structurally a chunk, but its content is damaged: skip it whole
-                    self.bad_chunks.append((pos, end - pos, str(err)))
-                    return True
-                if broken:  # no CRC to judge by: keep the records before the damage
-                    self.partial_chunks.append((pos, len(msgs), broken))
-                    head = head._replace(records_end=records_end)
-                self.units.append(head)
-                for d in defs:
-                    self._define(d)
-                for cid, log_time in msgs:
-                    self._count(cid, log_time)
-            elif op == OP_DATA_END:
-                self.data_end_seen = True
-            elif not (OP_HEADER <= op <= OP_DATA_END or op >= 0x80):  # 0x80+: private records, skipped
-                return False
-        except (_Bad, struct.error):
-            return False
-        return True
-
-    def _define(self, d: tuple[int, int, tuple]) -> None:
-        op, key, value = d
-        (self.schemas if op == OP_SCHEMA else self.channels).setdefault(key, value)  # type: ignore[arg-type]
-
-    def _count(self, cid: int, log_time: int) -> None:
-        self.counts[cid] += 1
-        lo, hi = self.time_range
-        self.time_range = (min(lo, log_time), max(hi, log_time))
-
-    # --- reading ------------------------------------------------------------------------------------
-
-    def messages(self, channel_ids: set[int]) -> Iterator[tuple[int, memoryview | bytes]]:
-        """(log time ns, CDR payload) of the given channels, in file order."""
-        with self.path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-            for unit in self.units:
-                if isinstance(unit, _ChunkHead):
-                    data = _unpack(mm, unit)
-                    for op, b, e in _records(
-                        data, 0, unit.records_end if unit.records_end >= 0 else len(data)
-                    ):
-                        if op == OP_MESSAGE:
-                            cid, _, log_time, _ = _MSG_HEAD.unpack_from(data, b)
-                            if cid in channel_ids:
-                                yield log_time, memoryview(data)[b + _MSG_HEAD.size : e]
-                else:
-                    b, e = unit
-                    cid, _, log_time, _ = _MSG_HEAD.unpack_from(mm, b)
-                    if cid in channel_ids:
-                        yield log_time, bytes(mm[b + _MSG_HEAD.size : e])
-
-    def damage_report(self) -> list[tuple[type[LogWarning], str]]:
-        """One (warning class, text) per kind of damage found by the scan."""
-        out: list[tuple[type[LogWarning], str]] = []
-        chunks = sum(isinstance(u, _ChunkHead) for u in self.units)
-        kept = f"{chunks} complete chunk(s), {sum(self.counts.values())} message(s)"
-        if self.truncated_at is not None:
-            lost = self.size - self.truncated_at
-            hi = self.time_range[1]
-            upto = f", log time up to {hi / 1e9:.3f} s" if hi >= 0 else ""
-            if self.data_end_seen:
-                what = "the data section is complete, only the summary index is cut"
-            elif lost:
-                pct = 100 * lost / self.size
-                what = f"dropped the last {lost:,} of {self.size:,} bytes ({pct:.1f} %, an incomplete record)"
-            else:
-                what = "the cut fell between records, so later chunks may be missing but none is partial"
-            text = f"{self.path}: no MCAP footer -- the recording was cut short; {what}; kept {kept}{upto}."
-            out.append((LogTruncatedWarning, text))
-        if self.bad_chunks:
-            off, _, why = self.bad_chunks[0]
-            n, nbytes = len(self.bad_chunks), sum(b for _, b, _ in self.bad_chunks)
-            text = f"skipped {n} damaged chunk(s), {nbytes:,} bytes (first at byte {off:,}: {why})"
-            out.append((LogCorruptionWarning, f"{self.path}: {text}; kept {kept}."))
-        for off, n, why in self.partial_chunks:
-            text = (
-                f"the chunk at byte {off:,} has no CRC and {why}; kept the {n} message(s) before (unverified)"
-            )
-            out.append((LogCorruptionWarning, f"{self.path}: {text}."))
-        if self.garbage:
-            n, nbytes = len(self.garbage), sum(e - s for s, e in self.garbage)
-            text = (
-                f"skipped {n} unparseable region(s), {nbytes:,} bytes (first at byte {self.garbage[0][0]:,})"
-            )
-            out.append(
-                (LogCorruptionWarning, f"{self.path}: {text}, resumed at the next good chunk; kept {kept}.")
-            )
-        if orphans := sum(n for cid, n in self.counts.items() if cid not in self.channels):
-            text = f"{self.path}: dropped {orphans} message(s) whose channel definition was lost."
-            out.append((LogCorruptionWarning, text))
-        return out
-
-
-# ================================================================================================
-# Message sources: the MCAP parser above, or rosbags' AnyReader for sqlite3 and ROS 1 bags.
-# ================================================================================================
-
 
 class TopicInfo(NamedTuple):
     """Type and message count of one topic."""
@@ -351,7 +38,7 @@ class TopicInfo(NamedTuple):
     count: int
 
 
-class _Source:
+class LogSource:
     """Raw messages per topic plus the typestore that decodes them."""
 
     kind: str
@@ -375,10 +62,10 @@ def _normalize_type(name: str) -> str:
     return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else name
 
 
-class _McapSource(_Source):
+class _McapSource(LogSource):
     def __init__(self, files: Sequence[Path], message_compression: bool = False) -> None:
         self.kind = "MCAP"
-        self.files = [_McapFile(f) for f in files]
+        self.files = [McapFile(f) for f in files]
         self.message_compression = message_compression  # rosbag2 compression_mode 'message' (zstd)
         self.notes = [n for f in self.files for n in f.damage_report()]
         self.topic_channels: dict[str, list[set[int]]] = {}
@@ -441,7 +128,7 @@ class _McapSource(_Source):
         return self.store.deserialize_cdr(raw, msgtype)
 
 
-class _RosbagsSource(_Source):
+class _RosbagsSource(LogSource):
     """sqlite3 rosbag2 and ROS 1 bags, through rosbags' AnyReader (which holds no state between reads)."""
 
     def __init__(self, path: Path, kind: str) -> None:
@@ -474,13 +161,13 @@ class _RosbagsSource(_Source):
         )
 
 
-def _folder_source(path: Path) -> _Source:
+def folder_source(path: Path) -> LogSource:
     meta_path = path / "metadata.yaml"
     if not meta_path.exists():
         # A recorder that was killed never writes metadata.yaml; the storage files are still usable.
         mcaps, dbs = sorted(path.glob("*.mcap")), sorted(path.glob("*.db3"))
         if mcaps:
-            src: _Source = _McapSource(mcaps)
+            src: LogSource = _McapSource(mcaps)
             src.notes.insert(
                 0,
                 (
@@ -512,7 +199,7 @@ def _folder_source(path: Path) -> _Source:
     return src
 
 
-def _file_source(path: Path) -> _Source:
+def file_source(path: Path) -> LogSource:
     with path.open("rb") as fh:
         head = fh.read(16)
     if not head:

@@ -1,4 +1,4 @@
-"""Flight-log writing for the sim-to-real replay (SPEC §10): :class:`LogWriter`.
+"""Flight-log writing for the sim-to-real replay (docs/log_schema.md): :class:`LogWriter`.
 
 :class:`LogWriter` writes a rosbag2 folder (``metadata.yaml`` + one MCAP file), or a bare ``.mcap``, the
 way a real recorder does: chunked, zstd/lz4-compressed, chunk CRCs, ``ros2msg`` schemas, CDR payloads.

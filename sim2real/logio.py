@@ -1,4 +1,4 @@
-"""Flight-log reading for the sim-to-real replay (SPEC §10): the public API, and the log CLI.
+"""Flight-log reading for the sim-to-real replay (docs/log_schema.md): the public API and the log CLI.
 
 Reading -- :func:`open_log` takes a rosbag2 folder (MCAP or sqlite3 storage), a bare ``.mcap`` file or
 a ROS 1 ``.bag`` and returns a :class:`FlightLog` (topics, drone ids, :class:`Odometry` arrays,
@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .log_sources import TopicInfo, _file_source, _folder_source, _Source
+from .log_sources import LogSource, TopicInfo, file_source, folder_source
 from .log_writer import LogWriter
 from .pointcloud import decode_livox_custom, decode_pointcloud2
 from .schema import (
@@ -165,7 +165,7 @@ class CloudStream:
 class FlightLog:
     """A flight log opened by :func:`open_log`: topics, drone ids, odometry arrays and cloud streams."""
 
-    def __init__(self, path: Path, source: _Source) -> None:
+    def __init__(self, path: Path, source: LogSource) -> None:
         self.path, self._src = path, source
         self.format: str = source.kind
         self.topics: dict[str, TopicInfo] = dict(sorted(source.topics.items()))
@@ -262,7 +262,7 @@ def open_log(path: str | Path, *, strict: bool = False) -> FlightLog:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such file or folder")
-    source = _folder_source(path) if path.is_dir() else _file_source(path)
+    source = folder_source(path) if path.is_dir() else file_source(path)
     for category, text in source.notes:
         if strict and category is not LogWarning:
             raise LogFormatError(f"{text} (strict mode: refusing a damaged log)")

@@ -1,4 +1,4 @@
-"""Record simulated episodes as flight logs in the replay's schema (SPEC §10).
+"""Record simulated episodes as flight logs in the replay's schema (docs/log_schema.md).
 
     python -m psto_mj.sim2real.recorder --controller NAME --pursuers 2 --obstacles 3 \\
         --evader-speed 1.2 --seed 0 --out LOG [--steps N] [--lossy-link] [--no-lidar-noise] \\
@@ -30,7 +30,6 @@ the actions differ. Randomisation noise on shared states and proprioception is n
 
 from __future__ import annotations
 
-import argparse
 import sys
 import warnings
 from collections.abc import Callable
@@ -40,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from psto_mj.cli import add_env_arguments, fail
-from psto_mj.evaluation.rollout import EpisodeResult, run_episode
+from psto_mj.cli import episode_parser, fail
+from psto_mj.policies.rollout import EpisodeResult, run_episode
 from psto_mj.sim2real.logio import LogWriter
 from psto_mj.tasks.lidar import LIDAR_OFFSET
 
@@ -120,13 +119,13 @@ def record_episode(
         t = start_time + task_.step_count * dt
         state, perception = task_.state, task_.perception
         for i in range(n):
-            writer.write_odometry(i, t, state["pos"][i], state["quat"][i], state["vel"][i], state["omega"][i])
-            cloud = perception["clouds"][i]
+            writer.write_odometry(i, t, state.pos[i], state.quat[i], state.vel[i], state.omega[i])
+            cloud = perception.clouds[i]
             # As the driver publishes it: body frame, float32 (the offset is added in float32).
             writer.write_cloud(i, t, cloud + offset32, extra_fields=cloud_fields(cloud))
-        observed = np.asarray(perception["evader_observed"], bool)
+        observed = np.asarray(perception.evader_observed, bool)
         if observed.any():
-            writer.write_odometry(n, t, state["pos"][n], state["quat"][n], state["vel"][n], state["omega"][n])
+            writer.write_odometry(n, t, state.pos[n], state.quat[n], state.vel[n], state.omega[n])
         steps["t"].append(t)
         steps["psto"].append(np.array(ts.observation["psto"], np.float32))
         steps["proprio"].append(np.array(ts.observation["proprio"], np.float32))
@@ -152,12 +151,10 @@ def record_episode(
 
 def main(argv: list[str] | None = None) -> int:
     """CLI entry point; bad flags exit 2 with one line."""
-    parser = argparse.ArgumentParser(
-        prog="python -m psto_mj.sim2real.recorder",
-        description="Run a simulated episode and record it as a rosbag2/MCAP flight log.",
+    parser = episode_parser(
+        "python -m psto_mj.sim2real.recorder",
+        "Run a simulated episode and record it as a rosbag2/MCAP flight log.",
     )
-    add_env_arguments(parser)
-    parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     parser.add_argument("--out", required=True, help="output rosbag2 folder")
     parser.add_argument("--steps", type=int, default=None, help="episode length in policy steps (300)")
     parser.add_argument("--lossy-link", action="store_true", help="simulate the lossy link (no exact replay)")

@@ -1,4 +1,4 @@
-"""Replay a flight log through the simulator's encoder and policy (SPEC §10).
+"""Replay a flight log through the simulator's encoder and policy (schema: docs/log_schema.md).
 
     python -m psto_mj.sim2real.replay LOG --pursuers 0,1 --evader 2 [--policy PATH]
         [--arena-radius 9.0 --arena-center X,Y | --no-boundary] --out OUT.npz [--rrd OUT.rrd]
@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from psto_mj.cli import flag_error
 from psto_mj.comms import LinkConfig, SharedStateEstimator, TrackerConfig
 from psto_mj.control.controllers import clip_speed
 from psto_mj.geometry import quat_to_mat
@@ -50,6 +51,7 @@ from psto_mj.sim2real.frames import Frame, FrameConfig, FrameStream
 from psto_mj.sim2real.logio import FlightLog, LogFormatError, open_log
 from psto_mj.tasks.config import ArenaConfig, TaskConfig
 from psto_mj.tasks.lidar import LIDAR_OFFSET, LidarConfig, grid_pattern
+from psto_mj.validation import check_positive, check_vector
 
 __all__ = ["Boundary", "ReplayResult", "boundary_points", "load_policy", "main", "replay_log"]
 
@@ -67,10 +69,8 @@ class Boundary:
     """The wall spans z in [0, height] of the log's world frame (Swarm-LIO: z = 0 near take-off)."""
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.radius) and self.radius > 0):
-            raise ValueError(f"arena radius must be a number > 0, got {self.radius!r}")
-        if len(self.center) != 2 or not np.isfinite(self.center).all():
-            raise ValueError(f"arena center must be two finite numbers X,Y, got {self.center!r}")
+        check_positive("Boundary", ("radius", self.radius))
+        check_vector("Boundary", "center", self.center, 2)
 
 
 def boundary_points(
@@ -314,7 +314,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--pursuers", type=_ids, required=True, help="pursuer drone ids, e.g. 0,1")
     p.add_argument("--evader", type=int, required=True, help="evader drone id")
     p.add_argument("--policy", default=None, help="policy .pt/.onnx (default: the shipped policy)")
-    p.add_argument("--arena-radius", type=float, default=None, help="virtual boundary radius, m (9.0)")
+    p.add_argument(
+        "--arena-radius", type=float, default=None, help=f"virtual boundary radius, m ({ArenaConfig.radius})"
+    )
     p.add_argument("--arena-center", type=_floats(2), default=None, help="boundary centre X,Y (0,0)")
     p.add_argument("--no-boundary", action="store_true", help="inject no virtual boundary")
     p.add_argument("--out", required=True, help="output .npz")
@@ -350,10 +352,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         boundary = None
         if not args.no_boundary:
-            boundary = Boundary(
-                radius=9.0 if args.arena_radius is None else args.arena_radius,
-                center=args.arena_center or (0.0, 0.0),
-            )
+            try:
+                boundary = Boundary(
+                    radius=ArenaConfig.radius if args.arena_radius is None else args.arena_radius,
+                    center=args.arena_center or (0.0, 0.0),
+                )
+            except ValueError as err:
+                flags = {"radius": "--arena-radius", "center": "--arena-center"}
+                raise ValueError(flag_error(err, "Boundary", flags)) from err
         result = replay_log(
             args.log, args.pursuers, args.evader, args.policy, boundary=boundary, fusion=args.fusion,
             predictor=args.predictor, lidar_offset=args.lidar_offset, rrd=args.rrd,

@@ -1,6 +1,6 @@
 """Flight-log schema: Swarm-LIO2 topic names, message types and the shared rosbags typestore.
 
-Topics for drone id ``i`` (pursuers and evader alike, SPEC §10):
+Topics for drone id ``i`` (pursuers and evader alike; docs/log_schema.md):
 
 * ``/quad{i}/lidar_slam/odom`` -- ``nav_msgs/msg/Odometry``. ``pose.pose`` is the world-frame pose.
   ``twist.twist.linear`` is the **world-frame** velocity: this is the Swarm-LIO2 convention the

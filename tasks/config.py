@@ -16,34 +16,22 @@ from psto_mj.comms import LinkConfig, TrackerConfig
 from psto_mj.control.controllers import ControllerConfig
 from psto_mj.perception.psto import PSTOConfig
 from psto_mj.tasks.lidar import LidarConfig
+from psto_mj.validation import (
+    check_bool,
+    check_choice,
+    check_int,
+    check_interval,
+    check_positive,
+    check_real,
+    check_vector,
+    fail,
+)
 
 MAX_PURSUERS = 4
 MAX_OBSTACLES = 9
 EVADER_SPEED_RANGE = (0.0, 2.5)
 PREDICTORS = ("lstm", "cv")
 OUTCOMES = ("running", "capture", "collision", "escape", "timeout", "error")
-
-
-def _check_range(owner: str, name: str, value: Any, lo: float, hi: float, integer: bool = False) -> None:
-    kind = "an integer" if integer else "a number"
-    ok = (
-        isinstance(value, int) and not isinstance(value, bool) if integer else isinstance(value, (int, float))
-    )
-    if not ok or not lo <= value <= hi:
-        raise ValueError(f"{owner}.{name} must be {kind} in [{lo}, {hi}], got {value!r}")
-
-
-def _check_positive(owner: str, *pairs: tuple[str, float]) -> None:
-    for name, value in pairs:
-        if not isinstance(value, (int, float)) or not value > 0:
-            raise ValueError(f"{owner}.{name} must be > 0, got {value!r}")
-
-
-def _check_interval(owner: str, name: str, value: tuple[float, float], lo: float = 0.0) -> None:
-    if len(value) != 2 or not lo <= value[0] <= value[1]:
-        raise ValueError(
-            f"{owner}.{name} must be an interval (low, high) with {lo} <= low <= high, got {value!r}"
-        )
 
 
 @dataclass(frozen=True)
@@ -70,16 +58,16 @@ class ArenaConfig:
     """The evader spawns at least this far inside the wall, m."""
 
     def __post_init__(self) -> None:
-        _check_positive(
+        check_positive(
             "ArenaConfig",
             ("radius", self.radius),
             ("wall_height", self.wall_height),
             ("obstacle_size", self.obstacle_size),
             ("obstacle_height", self.obstacle_height),
         )
-        _check_range("ArenaConfig", "wall_segments", self.wall_segments, 8, 512, integer=True)
+        check_int("ArenaConfig", "wall_segments", self.wall_segments, 8, 512)
         for name in ("obstacle_gap", "wall_clearance", "spawn_clearance", "evader_spawn_margin"):
-            _check_range("ArenaConfig", name, getattr(self, name), 0.0, self.radius)
+            check_real("ArenaConfig", name, getattr(self, name), 0.0, self.radius)
 
 
 @dataclass(frozen=True)
@@ -115,20 +103,19 @@ class RewardConfig:
     """Sparse reward at the time limit."""
 
     def __post_init__(self) -> None:
-        _check_positive(
+        check_positive(
             "RewardConfig",
             ("d_des", self.d_des),
             ("sigma_coord", self.sigma_coord),
             ("d_safety", self.d_safety),
         )
         for f in dataclasses.fields(self):
-            if not isinstance(getattr(self, f.name), (int, float)):
-                raise ValueError(f"RewardConfig.{f.name} must be a number, got {getattr(self, f.name)!r}")
+            check_real("RewardConfig", f.name, getattr(self, f.name))
 
 
 @dataclass(frozen=True)
 class EvaderConfig:
-    """Multi-modal APF evader with tangential fields (shared/BASELINES.md, scaled to the arena)."""
+    """Multi-modal APF evader with tangential fields (docs/baselines.md, scaled to the arena)."""
 
     sense_radius: float = 6.0
     """r_s: pursuers within this distance repel, m."""
@@ -150,7 +137,7 @@ class EvaderConfig:
     """Clearance under which repulsion is added back while sliding along a wall, m."""
 
     def __post_init__(self) -> None:
-        _check_positive(
+        check_positive(
             "EvaderConfig",
             ("sense_radius", self.sense_radius),
             ("slip_radius", self.slip_radius),
@@ -160,9 +147,9 @@ class EvaderConfig:
             ("switch_distance", self.switch_distance),
         )
         if not self.rho_unit < self.rho0:
-            raise ValueError(f"EvaderConfig.rho_unit must be < rho0 ({self.rho0}), got {self.rho_unit!r}")
-        _check_range("EvaderConfig", "panic_wander", self.panic_wander, 0.0, 1.0)
-        _check_interval("EvaderConfig", "wander_hold", self.wander_hold)
+            fail("EvaderConfig", "rho_unit", f"< rho0 ({self.rho0})", self.rho_unit)
+        check_real("EvaderConfig", "panic_wander", self.panic_wander, 0.0, 1.0)
+        check_interval("EvaderConfig", "wander_hold", self.wander_hold)
 
 
 @dataclass(frozen=True)
@@ -188,17 +175,11 @@ class RandomizationConfig:
 
     def __post_init__(self) -> None:
         for name in ("mass_scale", "inertia_scale", "motor_tau", "thrust_scale", "drag_scale"):
-            _check_interval(
+            check_interval(
                 "RandomizationConfig", name, getattr(self, name), lo=1e-6 if name != "drag_scale" else 0
             )
-        if len(self.proprio_noise) != 3 or min(self.proprio_noise) < 0:
-            raise ValueError(
-                f"RandomizationConfig.proprio_noise must be three stds >= 0, got {self.proprio_noise!r}"
-            )
-        if len(self.relative_noise) != 2 or min(self.relative_noise) < 0:
-            raise ValueError(
-                f"RandomizationConfig.relative_noise must be two stds >= 0, got {self.relative_noise!r}"
-            )
+        check_vector("RandomizationConfig", "proprio_noise", self.proprio_noise, 3, nonnegative=True)
+        check_vector("RandomizationConfig", "relative_noise", self.relative_noise, 2, nonnegative=True)
 
 
 @dataclass(frozen=True)
@@ -244,40 +225,32 @@ class TaskConfig:
     (constant-velocity extrapolation of the Kalman estimate)."""
 
     def __post_init__(self) -> None:
-        _check_range("TaskConfig", "num_pursuers", self.num_pursuers, 1, MAX_PURSUERS, integer=True)
-        _check_range("TaskConfig", "num_obstacles", self.num_obstacles, 0, MAX_OBSTACLES, integer=True)
-        _check_range("TaskConfig", "evader_speed", self.evader_speed, *EVADER_SPEED_RANGE)
-        _check_range("TaskConfig", "pursuer_max_speed", self.pursuer_max_speed, 0.05, 3.0)
-        _check_range("TaskConfig", "capture_radius", self.capture_radius, 0.3, self.arena.radius)
-        _check_range("TaskConfig", "flight_altitude", self.flight_altitude, 0.3, 2.5)
-        _check_range("TaskConfig", "spawn_distance", self.spawn_distance, 0.0, self.arena.radius)
-        _check_range("TaskConfig", "spawn_spread", self.spawn_spread, 0.7, 4.0)
-        _check_range("TaskConfig", "episode_steps", self.episode_steps, 1, 100_000, integer=True)
-        if self.predictor not in PREDICTORS:
-            raise ValueError(f"TaskConfig.predictor must be one of {PREDICTORS}, got {self.predictor!r}")
-        _check_positive("TaskConfig", ("control_dt", self.control_dt), ("physics_dt", self.physics_dt))
+        o = "TaskConfig"
+        check_int(o, "num_pursuers", self.num_pursuers, 1, MAX_PURSUERS)
+        check_int(o, "num_obstacles", self.num_obstacles, 0, MAX_OBSTACLES)
+        check_real(o, "evader_speed", self.evader_speed, *EVADER_SPEED_RANGE)
+        check_real(o, "pursuer_max_speed", self.pursuer_max_speed, 0.05, 3.0)
+        check_real(o, "capture_radius", self.capture_radius, 0.3, self.arena.radius)
+        check_real(o, "flight_altitude", self.flight_altitude, 0.3, 2.5)
+        check_real(o, "spawn_distance", self.spawn_distance, 0.0, self.arena.radius)
+        check_real(o, "spawn_spread", self.spawn_spread, 0.7, 4.0)
+        check_int(o, "episode_steps", self.episode_steps, 1, 100_000)
+        check_choice(o, "predictor", self.predictor, PREDICTORS)
+        check_bool(o, "perception", self.perception)
+        check_positive(o, ("control_dt", self.control_dt), ("physics_dt", self.physics_dt))
         ratio = self.control_dt / self.physics_dt
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-            raise ValueError(
-                f"TaskConfig.control_dt ({self.control_dt}) must be an integer multiple of "
-                f"physics_dt ({self.physics_dt})"
-            )
+            fail(o, "control_dt", f"an integer multiple of physics_dt ({self.physics_dt})", self.control_dt)
         if self.physics_dt > 0.01:
-            raise ValueError(
-                f"TaskConfig.physics_dt must be <= 0.01 s for a stable attitude loop, got {self.physics_dt}"
-            )
+            fail(o, "physics_dt", "<= 0.01 s for a stable attitude loop", self.physics_dt)
         if abs(self.psto.step_dt - self.control_dt) > 1e-9:
-            raise ValueError(
-                f"TaskConfig.psto.step_dt ({self.psto.step_dt}) must equal control_dt ({self.control_dt}): "
-                "prediction steps are policy steps"
-            )
+            # Prediction steps are policy steps.
+            fail(o, "psto.step_dt", f"equal to control_dt ({self.control_dt})", self.psto.step_dt)
         if (
             self.num_pursuers > 1
             and self.spawn_spread * (self.num_pursuers - 1) / 2 > self.arena.radius - 1.0
         ):
-            raise ValueError(
-                f"TaskConfig.spawn_spread {self.spawn_spread} does not fit {self.num_pursuers} pursuers"
-            )
+            fail(o, "spawn_spread", f"small enough for {self.num_pursuers} pursuers", self.spawn_spread)
 
     @property
     def substeps(self) -> int:

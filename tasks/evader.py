@@ -1,6 +1,6 @@
 """The evader's policy: a multi-modal artificial potential field with tangential fields.
 
-Modes (shared/BASELINES.md, scaled to a 9 m arena), always at the evader's own speed:
+Modes (formulas in docs/baselines.md, scaled to a 9 m arena), always at the evader's own speed:
 
 - **wander**: every pursuer far (panic below ``panic_wander``, with a little hysteresis): a
   heading within +-90 deg of the current one, held 1.0-1.4 s, bent away from walls and

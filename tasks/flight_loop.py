@@ -22,7 +22,7 @@ import mujoco
 import numba
 import numpy as np
 
-from psto_mj.control.controllers import CascadedController, _gather_step_scatter
+from psto_mj.control.controllers import CascadedController, flight_step
 
 
 def _load_mujoco_c():
@@ -49,7 +49,7 @@ if _C is not None:
     @numba.njit
     def _loop(m_ptr, d_ptr, n_sub, qpos, qvel, ctrl, sensordata, touch_adr, touched, controller_state):
         for k in range(n_sub):
-            _gather_step_scatter(qpos, qvel, ctrl, controller_state)
+            flight_step(qpos, qvel, ctrl, controller_state)
             if k == n_sub - 1:
                 break  # composer takes the last physics step with these rotor commands
             _mj_step(m_ptr, d_ptr)

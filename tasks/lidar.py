@@ -21,14 +21,16 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from psto_mj.models.constants import airframe
 from psto_mj.perception.boundary import cast_boundary
+from psto_mj.validation import check_choice, check_int, check_interval, check_positive, check_real
 
 PATTERNS = ("grid", "livox")
 # Which geom groups rays see: obstacles (0) and drone collision primitives (3). The floor (1)
 # and the wall (4) are cast analytically; visual geoms (2) would double the drones.
 RAY_GEOMGROUP = np.array([1, 0, 0, 1, 0, 0], dtype=np.uint8)
-LIDAR_OFFSET = np.array([0.0, 0.0, 0.09])
-"""The ``lidar`` site in the body frame (quadrotor.xml), m: the origin of the PSTO frame."""
+LIDAR_OFFSET = np.array(airframe().lidar_offset)
+"""The ``lidar`` site in the body frame (read from quadrotor.xml), m: the origin of the PSTO frame."""
 
 
 @dataclass(frozen=True)
@@ -64,19 +66,13 @@ class LidarConfig:
     """Per-ray probability of a spurious return at a uniform random range."""
 
     def __post_init__(self) -> None:
-        if self.pattern not in PATTERNS:
-            raise ValueError(f"LidarConfig.pattern must be one of {PATTERNS}, got {self.pattern!r}")
+        o = "LidarConfig"
+        check_choice(o, "pattern", self.pattern, PATTERNS)
         for name in ("azimuth_rays", "elevation_rays", "livox_rays"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or not 1 <= v <= 100_000:
-                raise ValueError(f"LidarConfig.{name} must be an integer in [1, 100000], got {v!r}")
-        if not -90 <= self.elev_min_deg < self.elev_max_deg <= 90:
-            raise ValueError(
-                f"LidarConfig elevation must satisfy -90 <= elev_min_deg < elev_max_deg <= 90, "
-                f"got {self.elev_min_deg}, {self.elev_max_deg}"
-            )
-        if not self.r_max > 0:
-            raise ValueError(f"LidarConfig.r_max must be > 0, got {self.r_max!r}")
+            check_int(o, name, getattr(self, name), 1, 100_000)
+        check_real(o, "elev_min_deg", self.elev_min_deg, -90.0, 90.0, hi_open=True)
+        check_real(o, "elev_max_deg", self.elev_max_deg, self.elev_min_deg, 90.0, lo_open=True)
+        check_positive(o, ("r_max", self.r_max))
         for name, lo, hi in (
             ("range_std", 0.0, 1.0),
             ("range_bias", -1.0, 1.0),
@@ -84,20 +80,22 @@ class LidarConfig:
             ("dropout", 0.0, 1.0),
             ("spurious", 0.0, 1.0),
         ):
-            a, b = getattr(self, name)
-            if not lo <= a <= b <= hi:
-                raise ValueError(
-                    f"LidarConfig.{name} must be an interval within [{lo}, {hi}], got {(a, b)!r}"
-                )
+            check_interval(o, name, getattr(self, name), lo, hi)
 
     @property
     def num_rays(self) -> int:
         return self.azimuth_rays * self.elevation_rays if self.pattern == "grid" else self.livox_rays
 
 
+def lidar_origins(pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """World positions (..., 3) of the LiDARs of drones at ``pos`` (..., 3) with body-to-world
+    rotations ``rot`` (..., 3, 3): the origin of each drone's PSTO frame."""
+    return pos + rot @ LIDAR_OFFSET
+
+
 def sensor_origin(data: mujoco.MjData, body: int) -> np.ndarray:
     """World position of the LiDAR of the drone whose body id is ``body`` (needs kinematics)."""
-    return data.xpos[body] + data.xmat[body].reshape(3, 3) @ LIDAR_OFFSET
+    return lidar_origins(data.xpos[body], data.xmat[body].reshape(3, 3))
 
 
 def grid_pattern(cfg: LidarConfig) -> np.ndarray:

@@ -1,6 +1,6 @@
 """What each pursuer perceives, once per control step: LiDAR, radio link, prediction, PSTO.
 
-Pipeline per pursuer i (SPEC sections 3-6): its LiDAR cloud in the body frame; the evader is
+Pipeline per pursuer i: its LiDAR cloud in the body frame; the evader is
 observed when it is within LiDAR range and line of sight of i, and every observation is
 shared over the lossy, delayed link, where Kalman filters fuse and extrapolate it to now;
 teammates' own broadcasts go through the same link. The rest (effective evader position,
@@ -17,7 +17,8 @@ from psto_mj.comms import SharedStateEstimator
 from psto_mj.geometry import quat_to_mat
 from psto_mj.perception.pipeline import IntentEncoder, proprio_vector
 from psto_mj.tasks.config import TaskConfig
-from psto_mj.tasks.lidar import LIDAR_OFFSET, Lidar, sensor_origin
+from psto_mj.tasks.lidar import Lidar, lidar_origins, sensor_origin
+from psto_mj.tasks.state import DroneStates, Percept
 
 LOS_GEOMGROUP = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
 """Line of sight is blocked by obstacles (group 0); drones are too small to hide the evader."""
@@ -52,16 +53,16 @@ class Perception:
         model: mujoco.MjModel,
         data: mujoco.MjData,
         t: float,
-        state: dict[str, np.ndarray],
+        state: DroneStates,
         obstacles: np.ndarray,
         rng: np.random.Generator,
-    ) -> dict[str, object]:
-        """Perceive at time ``t`` from the true ``state`` (arrays (N+1, .), evader last)."""
+    ) -> Percept:
+        """Perceive at time ``t`` from the true ``state`` of every drone."""
         cfg, n = self.config, self.n
         if t <= self._t:
             raise ValueError(f"perception time must increase: {t} after {self._t}")
         self._t = t
-        pos, quat, vel = state["pos"], state["quat"], state["vel"]
+        pos, quat, vel = state.pos, state.quat, state.vel
         if not cfg.perception:
             return self._ground_truth(pos, vel)
 
@@ -81,24 +82,24 @@ class Perception:
             ev_obs = ev_obs + rng.normal(0.0, std, ev_obs.shape)
         est = self.estimator.step(t, own, ev_obs, observed)
         # The PSTO frame: body axes, origin at the LiDAR (see psto_mj.tasks.lidar).
-        origin = pos[:n] + quat_to_mat(quat[:n]) @ LIDAR_OFFSET
+        origin = lidar_origins(pos[:n], quat_to_mat(quat[:n]))
         psto, evader_world = self.intent.step(clouds, origin, quat[:n], est)
 
         team = est.teammates.astype(np.float32)
         team[~est.teammates_valid] = np.nan
         evader_est = np.hstack([est.evader, est.evader_valid[:, None]]).astype(np.float32)
         evader_est[~est.evader_valid, :6] = np.nan
-        return {
-            "psto": psto,
-            "min_range": min_range,
-            "teammate_est": team,
-            "evader_est": evader_est,
-            "evader_observed": observed,
-            "clouds": clouds,
-            "evader_prediction": evader_world,
-        }
+        return Percept(
+            psto=psto,
+            min_range=min_range,
+            teammate_est=team,
+            evader_est=evader_est,
+            evader_observed=observed,
+            clouds=clouds,
+            evader_prediction=evader_world,
+        )
 
-    def _ground_truth(self, pos: np.ndarray, vel: np.ndarray) -> dict[str, object]:
+    def _ground_truth(self, pos: np.ndarray, vel: np.ndarray) -> Percept:
         """Perception switched off: exact states, empty clouds, a zero PSTO."""
         n, p = self.n, self.config.psto
         # Filled in place rather than stacked: this path is the physics benchmark's, where every
@@ -109,15 +110,15 @@ class Perception:
         evader = np.ones((n, 7), np.float32)
         evader[:, :3] = pos[n]
         evader[:, 3:6] = vel[n]
-        return {
-            "psto": np.zeros((n, 2, p.rows, p.cols), np.float32),
-            "min_range": np.full(n, np.inf),
-            "teammate_est": team,
-            "evader_est": evader,
-            "evader_observed": np.ones(n, dtype=bool),
-            "clouds": [np.zeros((0, 3), np.float32) for _ in range(n)],
-            "evader_prediction": np.full((n, p.horizon + 1, 3), np.nan),
-        }
+        return Percept(
+            psto=np.zeros((n, 2, p.rows, p.cols), np.float32),
+            min_range=np.full(n, np.inf),
+            teammate_est=team,
+            evader_est=evader,
+            evader_observed=np.ones(n, dtype=bool),
+            clouds=[np.zeros((0, 3), np.float32) for _ in range(n)],
+            evader_prediction=np.full((n, p.horizon + 1, 3), np.nan),
+        )
 
     def _line_of_sight(self, model: mujoco.MjModel, data: mujoco.MjData, pos: np.ndarray) -> np.ndarray:
         """(N,) whether each pursuer sees the evader: within LiDAR range and not behind an obstacle."""
@@ -136,13 +137,11 @@ class Perception:
             out[i] = hit < 0 or hit > dist
         return out
 
-    def proprio(
-        self, state: dict[str, np.ndarray], prev_action: np.ndarray, rng: np.random.Generator
-    ) -> np.ndarray:
+    def proprio(self, state: DroneStates, prev_action: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """(N, 12) proprioception (see :func:`psto_mj.perception.pipeline.proprio_vector`), with the
         randomisation's sensor noise when it is enabled."""
         n = self.n
-        out = proprio_vector(state["quat"][:n], state["vel"][:n], state["omega"][:n], prev_action)
+        out = proprio_vector(state.quat[:n], state.vel[:n], state.omega[:n], prev_action)
         rnd = self.config.randomization
         if rnd.enabled:
             q_std, v_std, w_std = rnd.proprio_noise

@@ -16,107 +16,33 @@ the evader's APF runs on the true state; the flight loop runs; then outcome, per
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import mujoco
-import numba
 import numpy as np
 from dm_control import composer
 from dm_control.composer.observation import observable
 
 from psto_mj.control.controllers import CascadedController, clip_speed
 from psto_mj.geometry import quat_to_mat
+from psto_mj.models.constants import TOUCH_SENSOR
+from psto_mj.palette import EVADER_RGBA, PURSUER_RGBA
 from psto_mj.tasks.arena import CircularArena, sample_layout
-from psto_mj.tasks.config import MAX_OBSTACLES, MAX_PURSUERS, TaskConfig
+from psto_mj.tasks.config import TaskConfig
 from psto_mj.tasks.evader import APFEvader
 from psto_mj.tasks.flight_loop import FlightLoop
+from psto_mj.tasks.kernels import (
+    DIVERGENCE_IDX,
+    GLOBAL_STATE_DIM,
+    OUTCOME_CODES,
+    global_state_rows,
+    outcome_code,
+)
 from psto_mj.tasks.lidar import Lidar
 from psto_mj.tasks.perception import Perception
 from psto_mj.tasks.quadrotor import ANGULAR_DRAG, LINEAR_DRAG, Quadrotor, layout_indices
 from psto_mj.tasks.randomization import AirframeState
 from psto_mj.tasks.rewards import TERMS, dense_terms, total_reward
-
-DIVERGENCE_WARNINGS = (
-    int(mujoco.mjtWarning.mjWARN_BADQACC),
-    int(mujoco.mjtWarning.mjWARN_BADQVEL),
-    int(mujoco.mjtWarning.mjWARN_BADQPOS),
-)
-_DIVERGENCE_IDX = np.array(DIVERGENCE_WARNINGS)
-_OUTCOME_CODES = ("running", "error", "collision", "capture", "escape")
-
-
-@numba.njit(cache=True)
-def _outcome_kernel(pos, n, qpos, qvel, warnings, warnings0, collided, capture_radius, arena_radius) -> int:
-    """Terminal events in priority order (index into ``_OUTCOME_CODES``): a diverged or non-finite
-    state, a pursuer collision, a capture, the evader outside the arena; 0 while none."""
-    count = 0
-    for w in _DIVERGENCE_IDX:
-        count += warnings[w]
-    if count > warnings0:
-        return 1
-    for x in qpos:
-        if not math.isfinite(x):
-            return 1
-    for x in qvel:
-        if not math.isfinite(x):
-            return 1
-    for i in range(n):
-        if collided[i]:
-            return 2
-    r2 = capture_radius * capture_radius
-    for i in range(n):
-        d2 = 0.0
-        for k in range(3):
-            d2 += (pos[i, k] - pos[n, k]) ** 2
-        if d2 < r2:
-            return 3
-    if pos[n, 0] ** 2 + pos[n, 1] ** 2 > arena_radius * arena_radius:
-        return 4
-    return 0
-
-
-PURSUER_COLORS = ((0.15, 0.45, 0.95, 1), (0.1, 0.75, 0.85, 1), (0.45, 0.35, 0.95, 1), (0.2, 0.6, 0.4, 1))
-EVADER_COLOR = (0.98, 0.55, 0.1, 1)
-GLOBAL_STATE_DIM = 4 + 4 + 4 + 5 * (MAX_PURSUERS - 1) + 3 * MAX_OBSTACLES + 5
-"""Per-agent privileged state: index one-hot, own pos/vel, evader rel pos/vel, teammates
-(rel pos/vel + mask), obstacles (rel pos + mask), and scalars (wall distance, team size,
-time, capture radius, evader speed). Lengths in arena radii, speeds in m/s."""
-
-
-@numba.njit(cache=True)
-def _global_state_kernel(pos, vel, obstacles, scale, scalars, out) -> None:
-    """Row i: one-hot i, own pos / vel, evader rel pos / vel, teammates (rel pos, vel, mask) in
-    index order, obstacles (rel pos, mask), wall distance, team size, time, capture radius,
-    evader speed. Positions in arena radii."""
-    n = out.shape[0]
-    for i in range(n):
-        row = out[i]
-        row[i] = 1.0
-        px, py = pos[i, 0], pos[i, 1]
-        row[4], row[5], row[6], row[7] = px / scale, py / scale, vel[i, 0], vel[i, 1]
-        row[8], row[9] = (pos[n, 0] - px) / scale, (pos[n, 1] - py) / scale
-        row[10], row[11] = vel[n, 0], vel[n, 1]
-        k = 12
-        for j in range(n):
-            if j != i:
-                row[k : k + 5] = (
-                    (pos[j, 0] - px) / scale,
-                    (pos[j, 1] - py) / scale,
-                    vel[j, 0],
-                    vel[j, 1],
-                    1.0,
-                )
-                k += 5
-        k = 12 + 5 * (MAX_PURSUERS - 1)
-        for o in range(obstacles.shape[0]):
-            row[k : k + 3] = ((obstacles[o, 0] - px) / scale, (obstacles[o, 1] - py) / scale, 1.0)
-            k += 3
-        k = 12 + 5 * (MAX_PURSUERS - 1) + 3 * MAX_OBSTACLES
-        row[k] = (scale - math.sqrt(px * px + py * py)) / scale
-        row[k + 1] = n / MAX_PURSUERS
-        row[k + 2] = scalars[0]
-        row[k + 3] = scalars[1] / scale
-        row[k + 4] = scalars[2]
+from psto_mj.tasks.state import OBSERVED_PERCEPT, DroneStates, Percept
 
 
 class PursuitTask(composer.Task):
@@ -130,8 +56,8 @@ class PursuitTask(composer.Task):
         self.config = cfg = config or TaskConfig()
         self._arena = CircularArena(cfg.arena)
         n = cfg.num_pursuers
-        self._pursuers = [Quadrotor(f"pursuer_{i}", "pursuer", PURSUER_COLORS[i]) for i in range(n)]
-        self._evader = Quadrotor("evader", "evader", EVADER_COLOR)
+        self._pursuers = [Quadrotor(f"pursuer_{i}", "pursuer", PURSUER_RGBA[i]) for i in range(n)]
+        self._evader = Quadrotor("evader", "evader", EVADER_RGBA)
         self._drones = [*self._pursuers, self._evader]
         for drone in self._drones:
             self._arena.add_free_entity(drone)
@@ -225,7 +151,7 @@ class PursuitTask(composer.Task):
         for i, geoms in enumerate(self._layout["geoms"]):
             owner[geoms] = i
         self._geom_owner = owner
-        sensors = [physics.bind(d.mjcf_model.find("sensor", "touch")).element_id for d in self._drones]
+        sensors = [physics.bind(d.mjcf_model.find("sensor", TOUCH_SENSOR)).element_id for d in self._drones]
         self._touch_adr = model.sensor_adr[sensors].astype(np.int64)
         self._obstacle_geoms = np.array([physics.bind(g).element_id for g in self._arena.obstacles])
         cfg = self.config
@@ -293,7 +219,7 @@ class PursuitTask(composer.Task):
         self._prev_action = cmd
         state = self._read_state()
         evader_cmd = self._evader_policy(
-            state["pos"][n, :2], state["vel"][n, :2], state["pos"][:n, :2], self.obstacles
+            state.pos[n, :2], state.vel[n, :2], state.pos[:n, :2], self.obstacles
         )
         self._controller.set_velocity(cmd, frame="heading", drones=slice(0, n))
         self._controller.set_velocity(evader_cmd[None], frame="world", drones=slice(n, n + 1))
@@ -332,12 +258,12 @@ class PursuitTask(composer.Task):
     @staticmethod
     def _warning_count(data: mujoco.MjData) -> int:
         """Divergence warnings so far (bad qacc / qvel / qpos); MuJoCo resets a diverged state itself."""
-        return int(data.warning.number[_DIVERGENCE_IDX].sum())
+        return int(data.warning.number[DIVERGENCE_IDX].sum())
 
-    def _read_state(self) -> dict[str, np.ndarray]:
+    def _read_state(self) -> DroneStates:
         qpos = self._qpos_view[self._qpos_idx]
         qvel = self._qvel_view[self._qvel_idx]
-        return {"pos": qpos[:, :3], "quat": qpos[:, 3:7], "vel": qvel[:, :3], "omega": qvel[:, 3:6]}
+        return DroneStates(qpos[:, :3], qpos[:, 3:7], qvel[:, :3], qvel[:, 3:6])
 
     def _record_touch(self, touched: np.ndarray) -> None:
         """Pursuers whose touch sensor fired have collided; name what they hit when a contact is
@@ -361,8 +287,8 @@ class PursuitTask(composer.Task):
 
     def _judge_outcome(self) -> str:
         cfg, n = self.config, self.num_pursuers
-        code = _outcome_kernel(
-            self._state["pos"],
+        code = outcome_code(
+            self._state.pos,
             n,
             self._qpos_view,
             self._qvel_view,
@@ -374,7 +300,7 @@ class PursuitTask(composer.Task):
         )
         if code == 0 and self.step_count >= cfg.episode_steps:
             return "timeout"
-        return _OUTCOME_CODES[code]
+        return OUTCOME_CODES[code]
 
     def _update_snapshot(self) -> None:
         """Compute everything the observables and the reward need, once per control step."""
@@ -384,11 +310,11 @@ class PursuitTask(composer.Task):
             self._model, self._data, self.step_count * self.config.control_dt, s, self.obstacles, self._rng
         )
         self.reward_terms = dense_terms(
-            s["pos"][:n, :2],
-            s["vel"][:n, :2],
-            s["pos"][n, :2],
-            s["vel"][n, :2],
-            snap["min_range"],
+            s.pos[:n, :2],
+            s.vel[:n, :2],
+            s.pos[n, :2],
+            s.vel[n, :2],
+            snap.min_range,
             self.config.reward,
         )
         self._snapshot_valid = True
@@ -413,8 +339,8 @@ class PursuitTask(composer.Task):
             return np.zeros(self.observation_shapes()[key], dtype=np.float32)
         if not self._snapshot_valid:  # the first observation of an episode, after composer's forward
             self._update_snapshot()
-        if key in self._snap:
-            return self._snap[key]
+        if key in OBSERVED_PERCEPT:
+            return getattr(self._snap, key)
         return self._derived(key)
 
     def _derived(self, key: str) -> np.ndarray:
@@ -422,27 +348,27 @@ class PursuitTask(composer.Task):
         if key == "proprio":
             return self._perception.proprio(s, self._prev_action, self._rng)
         if key == "pursuer_pos":
-            return s["pos"][:n].copy()
+            return s.pos[:n].copy()
         if key == "pursuer_vel":
-            return s["vel"][:n].copy()
+            return s.vel[:n].copy()
         if key == "evader_pos":
-            return s["pos"][n].copy()
+            return s.pos[n].copy()
         if key == "evader_vel":
-            return s["vel"][n].copy()
+            return s.vel[n].copy()
         if key == "global_state":
             return self.global_state()
         raise KeyError(key)
 
     @property
-    def state(self) -> dict[str, np.ndarray]:
-        """True state of all drones at the last control step: pos, quat, vel, omega (N+1, .), evader last."""
+    def state(self) -> DroneStates:
+        """True state of all drones at the last control step (pursuers first, evader last)."""
         if not self._snapshot_valid:
             self._update_snapshot()
         return self._state
 
     @property
-    def perception(self) -> dict[str, object]:
-        """This control step's perception: psto, clouds, estimates, evader prediction, ..."""
+    def perception(self) -> Percept:
+        """This control step's perception: PSTO, clouds, estimates, evader prediction."""
         if not self._snapshot_valid:
             self._update_snapshot()
         return self._snap
@@ -452,9 +378,7 @@ class PursuitTask(composer.Task):
         cfg, s = self.config, self._state
         out = np.zeros((self.num_pursuers, GLOBAL_STATE_DIM), dtype=np.float32)
         scalars = np.array([self.step_count / cfg.episode_steps, cfg.capture_radius, cfg.evader_speed])
-        _global_state_kernel(
-            s["pos"], s["vel"], self.obstacles.reshape(-1, 2), cfg.arena.radius, scalars, out
-        )
+        global_state_rows(s.pos, s.vel, self.obstacles.reshape(-1, 2), cfg.arena.radius, scalars, out)
         return out
 
     def _build_observables(self) -> None:
@@ -466,4 +390,4 @@ class PursuitTask(composer.Task):
 
     def body_rotations(self) -> np.ndarray:
         """World-from-body rotation matrices (N+1, 3, 3) of all drones, pursuers first."""
-        return quat_to_mat(self._state["quat"])
+        return quat_to_mat(self._state.quat)

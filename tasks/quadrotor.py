@@ -2,27 +2,29 @@
 
 from __future__ import annotations
 
-from importlib import resources
-
 import numpy as np
 from dm_control import composer, mjcf
 
-LINEAR_DRAG = 0.25
-"""Nominal translational drag, N s/m (free-joint damping; see quadrotor.xml)."""
-ANGULAR_DRAG = 0.005
-"""Nominal rotational drag, N m s/rad."""
-ROTOR_NAMES = ("thrust_fl", "thrust_fr", "thrust_rl", "thrust_rr")
-COLLISION_GEOMS = ("hull", "rotor_fl", "rotor_fr", "rotor_rl", "rotor_rr")
+from psto_mj.models.constants import (
+    ANGULAR_DRAG,
+    CHASE_CAMERA,
+    COLLISION_GEOMS,
+    FREE_JOINT,
+    LIDAR_SITE,
+    LINEAR_DRAG,
+    LIVERY_MATERIAL,
+    ROOT_BODY,
+    ROTOR_ACTUATORS,
+    model_path,
+)
+from psto_mj.palette import PURSUER_RGBA
+
+__all__ = ["ANGULAR_DRAG", "LINEAR_DRAG", "Quadrotor", "layout_indices", "model_path"]
 
 # Collision bits: obstacles and floor 1, boundary wall 2, drones 4. Pursuers collide with
 # everything; the evader passes through the boundary (leaving the arena is its "escape").
 PURSUER_CONAFFINITY = 1 | 2 | 4
 EVADER_CONAFFINITY = 1 | 4
-
-
-def model_path() -> str:
-    """Path of the packaged ``quadrotor.xml`` (works for editable and wheel installs)."""
-    return str(resources.files("psto_mj.models") / "quadrotor.xml")
 
 
 class Quadrotor(composer.Entity):
@@ -34,9 +36,7 @@ class Quadrotor(composer.Entity):
         rgba: livery colour.
     """
 
-    def _build(
-        self, name: str, role: str = "pursuer", rgba: tuple[float, ...] = (0.15, 0.45, 0.95, 1.0)
-    ) -> None:
+    def _build(self, name: str, role: str = "pursuer", rgba: tuple[float, ...] = PURSUER_RGBA[0]) -> None:
         if role not in ("pursuer", "evader"):
             raise ValueError(f"role must be 'pursuer' or 'evader', got {role!r}")
         self._role = role
@@ -44,14 +44,14 @@ class Quadrotor(composer.Entity):
         self._mjcf_root.model = name
         # The arena adds the free joint to the attachment frame (MuJoCo only allows free
         # joints on top-level bodies), so the standalone model's own one goes.
-        self._mjcf_root.find("joint", "root").remove()
-        self._mjcf_root.find("material", "livery").rgba = rgba
+        self._mjcf_root.find("joint", FREE_JOINT).remove()
+        self._mjcf_root.find("material", LIVERY_MATERIAL).rgba = rgba
         conaffinity = PURSUER_CONAFFINITY if role == "pursuer" else EVADER_CONAFFINITY
         self._collision_geoms = [self._mjcf_root.find("geom", name) for name in COLLISION_GEOMS]
         for geom in self._collision_geoms:
             geom.conaffinity = conaffinity
-        self._rotors = [self._mjcf_root.find("actuator", n) for n in ROTOR_NAMES]
-        self._root_body = self._mjcf_root.find("body", "quadrotor")
+        self._rotors = [self._mjcf_root.find("actuator", n) for n in ROTOR_ACTUATORS]
+        self._root_body = self._mjcf_root.find("body", ROOT_BODY)
 
     @property
     def mjcf_model(self) -> mjcf.RootElement:
@@ -76,11 +76,11 @@ class Quadrotor(composer.Entity):
 
     @property
     def lidar_site(self):
-        return self._mjcf_root.find("site", "lidar")
+        return self._mjcf_root.find("site", LIDAR_SITE)
 
     @property
     def chase_camera(self):
-        return self._mjcf_root.find("camera", "chase")
+        return self._mjcf_root.find("camera", CHASE_CAMERA)
 
     def free_joint(self):
         """The free joint the arena attached this entity with."""

@@ -13,7 +13,22 @@ import numpy as np
 
 from psto_mj.tasks.config import RewardConfig
 
-TERMS = ("pursuit", "coordination", "formation", "safety", "time")
+WEIGHTS = {
+    "pursuit": "w_pursuit",
+    "coordination": "w_coord",
+    "formation": "w_form",
+    "safety": "w_safety",
+    "time": "w_time",
+}
+"""Each dense term and the :class:`RewardConfig` field that weights it: the one scales mapping."""
+TERMS = tuple(WEIGHTS)
+SPARSE = ("capture", "collision", "escape", "timeout")
+"""Outcomes with a sparse reward, each the :class:`RewardConfig` field of that name."""
+
+
+def scales(cfg: RewardConfig) -> dict[str, float]:
+    """The weight of every dense term, by term name."""
+    return {term: getattr(cfg, field) for term, field in WEIGHTS.items()}
 
 
 @numba.njit(cache=True)
@@ -95,17 +110,6 @@ def dense_terms(
 
 def total_reward(terms: dict[str, float], outcome: str, cfg: RewardConfig) -> float:
     """r = sum_k w_k r_k + the sparse reward of the episode's outcome (0 while running)."""
-    dense = (
-        cfg.w_pursuit * terms["pursuit"]
-        + cfg.w_coord * terms["coordination"]
-        + cfg.w_form * terms["formation"]
-        + cfg.w_safety * terms["safety"]
-        + cfg.w_time * terms["time"]
-    )
-    sparse = {
-        "capture": cfg.capture,
-        "collision": cfg.collision,
-        "escape": cfg.escape,
-        "timeout": cfg.timeout,
-    }
-    return float(dense + sparse.get(outcome, 0.0))
+    w = scales(cfg)
+    dense = sum(w[term] * terms[term] for term in TERMS)
+    return float(dense + (getattr(cfg, outcome) if outcome in SPARSE else 0.0))

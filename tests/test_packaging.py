@@ -48,10 +48,21 @@ def run_outside(target: Path, cwd: Path, *args: str) -> subprocess.CompletedProc
 
 
 def test_layout_maps_into_psto_mj_only(installed):
-    top = {p.name for p in installed.iterdir() if not p.name.endswith(".dist-info")}
-    assert top == {"psto_mj"}  # no generic "tasks", "policies", ... in site-packages
+    top = {p.name for p in installed.iterdir() if not p.name.endswith(".dist-info")} - {"bin"}
+    assert top == {"psto_mj"}  # no generic "tasks", "policies", ... in site-packages (bin: scripts)
     pkg = installed / "psto_mj"
-    for sub in ("tasks", "policies", "sim2real", "models"):
+    for sub in (
+        "tasks",
+        "policies",
+        "sim2real",
+        "models",
+        "perception",
+        "comms",
+        "control",
+        "training",
+        "evaluation",
+        "viz",
+    ):
         assert (pkg / sub / "__init__.py").is_file(), sub
     assert (pkg / "models" / "quadrotor.xml").is_file()
     assert (pkg / "data" / "evader_lstm.npz").is_file()
@@ -102,3 +113,34 @@ def test_render_from_outside_the_repository(installed, tmp_path):
         frames = sum(1 for _ in video.decode(video=0))
     steps = int(r.stdout.split(":")[1].split()[0])
     assert frames == steps + 1 > 10  # every control step, plus the initial frame
+
+
+CONSOLE_SCRIPTS = {
+    "psto-demo": "psto_mj.demo",
+    "psto-train": "psto_mj.train",
+    "psto-evaluate": "psto_mj.evaluate",
+    "psto-render": "psto_mj.render",
+    "psto-replay": "psto_mj.sim2real.replay",
+    "psto-log": "psto_mj.sim2real.logio",
+    "psto-record": "psto_mj.sim2real.recorder",
+    "psto-train-predictor": "psto_mj.predictor_train",
+    "psto-export-policy": "psto_mj.policies.learned",
+}
+
+
+def test_wheel_installs_a_console_script_for_every_entry_module(installed):
+    for name in CONSOLE_SCRIPTS:
+        assert (installed / "bin" / name).is_file(), name
+
+
+@pytest.mark.parametrize("name", ["psto-train", "psto-evaluate", "psto-replay"])
+def test_console_scripts_run_like_their_modules(name):
+    script = Path(sys.executable).parent / name
+    assert script.is_file(), f"{name} missing: reinstall with bash scripts/setup.sh"
+    by_script = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=120)
+    by_module = subprocess.run(
+        [sys.executable, "-m", CONSOLE_SCRIPTS[name], "--help"], capture_output=True, text=True, timeout=120
+    )
+    assert by_script.returncode == 0 and by_module.returncode == 0, by_script.stderr[-500:]
+    # Same parser; only the program name in the usage line may differ.
+    assert by_script.stdout.splitlines()[1:] == by_module.stdout.splitlines()[1:]

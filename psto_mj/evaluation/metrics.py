@@ -1,7 +1,7 @@
 """Evaluation metrics of pursuit episodes: success rate with a Wilson interval, capture time, outcomes.
 
 Pure functions on lists of episode results (anything with ``outcome`` and ``steps``, such as
-:class:`psto_mj.evaluation.rollout.EpisodeResult`), so they are easy to test and reuse in training logs.
+:class:`psto_mj.policies.rollout.EpisodeResult`), so they are easy to test and reuse in training logs.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The paper's published results (PSTO paper, shared/paper/psto-pursuit-paper.tex), for reference.
+"""The PSTO paper's published results, for reference.
 
 - :data:`TABLE_I`: Table I, "Comparison of Ours (PSTO) against baselines in the 2-vs-1
   scenario", every column: per method, per evader speed (m/s), one (SR %, CT steps) pair per

@@ -1,4 +1,4 @@
-"""Predictive Spatio-Temporal Observation (PSTO) encoder (paper Section III-B, SPEC section 6).
+"""Predictive Spatio-Temporal Observation (PSTO) encoder (paper Section III-B; docs/conventions.md).
 
 Pure numpy + numba, no MuJoCo: simulation, log replay and deployment run this same code.
 
@@ -20,6 +20,10 @@ the error bound of a bin edge (~0.2 % of them) is then placed by an exact orient
 sign of a 2-D cross product) against that edge. The result is the floor formula's bin without
 atan2's round-off: every edge is moved down by ``_EDGE_TOL`` of a bin, so a point computed on an
 edge (say elevation 20° built from sin/cos) lands in the upper bin.
+
+This module is longer than most (about 430 lines) on purpose: the config's edge tables, the
+numba kernels that read them by position and the shape-checking front ends change together,
+and keeping them in one file keeps the tables' layout private.
 """
 
 from __future__ import annotations
@@ -32,6 +36,8 @@ from numbers import Integral, Real
 
 import numpy as np
 from numba import njit
+
+from psto_mj.validation import check_int, check_positive, check_real, fail
 
 __all__ = [
     "DEFAULT_CONFIG",
@@ -51,24 +57,6 @@ _EST_ERR_RAD = 4e-5
 # That test only looks at the nearest edge, so the error must stay well inside half a bin:
 # 4e-5 rad is 23 % of a bin of this width.
 _MIN_BIN_DEG = 0.01
-
-
-def _fail(name: str, value: object, allowed: str) -> None:
-    raise ValueError(f"PSTOConfig.{name} must be {allowed}, got {value!r}")
-
-
-def _check_int(name: str, value: object, lo: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, Integral) or value < lo:
-        _fail(name, value, f"an integer >= {lo}")
-
-
-def _check_real(name: str, value: object, lo: float, hi: float, lo_open: bool, hi_open: bool) -> None:
-    ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
-    if ok:
-        ok = (value > lo if lo_open else value >= lo) and (value < hi if hi_open else value <= hi)
-    if not ok:
-        interval = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-        _fail(name, value, f"a finite number in {interval}")
 
 
 @dataclass(frozen=True)
@@ -99,24 +87,23 @@ class PSTOConfig:
     step_dt: float = 0.1
 
     def __post_init__(self) -> None:
-        _check_int("rows", self.rows, 1)
-        _check_int("cols", self.cols, 1)
-        _check_real("elev_min_deg", self.elev_min_deg, -90.0, 90.0, True, True)
-        _check_real("elev_max_deg", self.elev_max_deg, self.elev_min_deg, 90.0, True, True)
-        _check_real("azim_min_deg", self.azim_min_deg, -math.inf, math.inf, True, True)
-        _check_real("r_max", self.r_max, 0.0, math.inf, True, True)
-        _check_real("v_evader", self.v_evader, 0.0, math.inf, True, True)
-        _check_real("lambda_evader", self.lambda_evader, 0.0, 1.0, True, False)
-        _check_real("v_teammate", self.v_teammate, 0.0, math.inf, True, True)
-        _check_real("lambda_teammate", self.lambda_teammate, 0.0, 1.0, True, False)
-        _check_int("horizon", self.horizon, 0)
-        _check_real("step_dt", self.step_dt, 0.0, math.inf, True, True)
+        o, inf = "PSTOConfig", math.inf
+        check_int(o, "rows", self.rows, 1)
+        check_int(o, "cols", self.cols, 1)
+        check_real(o, "elev_min_deg", self.elev_min_deg, -90.0, 90.0, True, True)
+        check_real(o, "elev_max_deg", self.elev_max_deg, self.elev_min_deg, 90.0, True, True)
+        check_real(o, "azim_min_deg", self.azim_min_deg)
+        check_positive(o, ("r_max", self.r_max), ("v_evader", self.v_evader), ("v_teammate", self.v_teammate))
+        check_real(o, "lambda_evader", self.lambda_evader, 0.0, 1.0, lo_open=True)
+        check_real(o, "lambda_teammate", self.lambda_teammate, 0.0, 1.0, lo_open=True)
+        check_int(o, "horizon", self.horizon, 0)
+        check_real(o, "step_dt", self.step_dt, 0.0, inf, lo_open=True)
         max_cols = round(360.0 / _MIN_BIN_DEG)
         if self.cols > max_cols:
-            _fail("cols", self.cols, f"<= {max_cols} (azimuth bins of at least {_MIN_BIN_DEG}°)")
+            fail(o, "cols", f"<= {max_cols} (azimuth bins of at least {_MIN_BIN_DEG}°)", self.cols)
         max_rows = math.floor((self.elev_max_deg - self.elev_min_deg) / _MIN_BIN_DEG + 1e-9)
         if self.rows > max_rows:
-            _fail("rows", self.rows, f"<= {max_rows} (elevation bins of at least {_MIN_BIN_DEG}°)")
+            fail(o, "rows", f"<= {max_rows} (elevation bins of at least {_MIN_BIN_DEG}°)", self.rows)
 
     @property
     def d_azim_deg(self) -> float:

@@ -14,6 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from psto_mj.tasks.config import EVADER_SPEED_RANGE, MAX_OBSTACLES, MAX_PURSUERS
+from psto_mj.validation import check_int, check_interval, check_real
+
+CAPTURE_RADIUS_RANGE = (0.3, 5.0)
+"""m: from a tight catch to the first stages' large, easy radius."""
+
 
 @dataclass(frozen=True)
 class Stage:
@@ -28,14 +34,10 @@ class Stage:
     """m."""
 
     def __post_init__(self) -> None:
-        if not 1 <= self.team_size <= 4:
-            raise ValueError(f"Stage.team_size must be in [1, 4], got {self.team_size}")
-        if not 0 <= self.speed[0] <= self.speed[1] <= 2.5:
-            raise ValueError(f"Stage.speed must be an interval within [0, 2.5] m/s, got {self.speed}")
-        if not 0 <= self.obstacles[0] <= self.obstacles[1] <= 9:
-            raise ValueError(f"Stage.obstacles must be an interval within [0, 9], got {self.obstacles}")
-        if not 0.3 <= self.capture_radius <= 5.0:
-            raise ValueError(f"Stage.capture_radius must be in [0.3, 5.0] m, got {self.capture_radius}")
+        check_int("Stage", "team_size", self.team_size, 1, MAX_PURSUERS)
+        check_interval("Stage", "speed", self.speed, *EVADER_SPEED_RANGE)
+        check_interval("Stage", "obstacles", self.obstacles, 0, MAX_OBSTACLES)
+        check_real("Stage", "capture_radius", self.capture_radius, *CAPTURE_RADIUS_RANGE)
 
     def sample(self, rng: np.random.Generator) -> dict[str, float | int]:
         """Conditions for one episode (``configure_episodes`` keyword arguments)."""
@@ -81,10 +83,9 @@ class Curriculum:
     def __post_init__(self) -> None:
         if not self.stages:
             raise ValueError("a curriculum needs at least one stage")
-        if not 0.0 < self.advance_at <= 1.0:
-            raise ValueError(f"Curriculum.advance_at must be in (0, 1], got {self.advance_at}")
-        if self.window < 1 or self.min_episodes < 0:
-            raise ValueError("Curriculum.window must be >= 1 and min_episodes >= 0")
+        check_real("Curriculum", "advance_at", self.advance_at, 0.0, 1.0, lo_open=True)
+        check_int("Curriculum", "window", self.window, lo=1)
+        check_int("Curriculum", "min_episodes", self.min_episodes, lo=0)
         self.recent = deque(self.recent, maxlen=self.window)
 
     @property

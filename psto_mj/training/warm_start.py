@@ -10,14 +10,18 @@ is fitted on its mean (squared error, in speed-limit units) with its concentrati
 
 from __future__ import annotations
 
-import multiprocessing as mp
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
+from psto_mj.evaluation.parallel import EnvCache, map_jobs, single_threaded_torch
+from psto_mj.tasks.config import MAX_PURSUERS
 from psto_mj.training.curriculum import Stage
+
+_ENVS = EnvCache(size=MAX_PURSUERS)
+"""This process's environments, one per team size (episode conditions change without a rebuild)."""
 
 
 @dataclass
@@ -38,13 +42,11 @@ class Demonstrations:
 def _collect_episode(args: tuple) -> dict[str, Any]:
     controller, stage, overrides, seed, gamma = args
     from psto_mj.control.controllers import clip_speed
-    from psto_mj.evaluation.rollout import run_episode
     from psto_mj.policies import make_controller
+    from psto_mj.policies.rollout import run_episode
     from psto_mj.tasks import make_env
 
-    env = _ENVS.get(stage.team_size)
-    if env is None:
-        env = _ENVS[stage.team_size] = make_env(num_pursuers=stage.team_size, seed=seed, **overrides)
+    env = _ENVS.get(stage.team_size, lambda: make_env(num_pursuers=stage.team_size, seed=seed, **overrides))
     env.task.configure_episodes(**stage.sample(np.random.default_rng(seed)))
     ctl = make_controller(controller)
     rows: dict[str, list] = {"psto": [], "proprio": [], "critic": [], "action": [], "reward": []}
@@ -73,9 +75,6 @@ def _collect_episode(args: tuple) -> dict[str, Any]:
     return out
 
 
-_ENVS: dict[int, Any] = {}
-
-
 def collect(
     controller: str,
     stages: list[Stage],
@@ -86,19 +85,20 @@ def collect(
     gamma: float,
     progress: bool = True,
 ) -> Demonstrations:
-    """Run ``episodes`` heuristic episodes, cycling through ``stages``, in ``workers`` processes."""
+    """Run ``episodes`` heuristic episodes, cycling through ``stages``, in ``workers`` processes
+    (0 or 1: in this one); episode ``i`` has the seed ``seed * 100_003 + i`` wherever it runs."""
     from tqdm import tqdm
 
     jobs = [
         (controller, stages[i % len(stages)], overrides, seed * 100_003 + i, gamma) for i in range(episodes)
     ]
-    if workers > 0:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            parts = list(
-                tqdm(pool.imap(_collect_episode, jobs), total=len(jobs), desc="demos", disable=not progress)
-            )
-    else:
-        parts = [_collect_episode(j) for j in tqdm(jobs, desc="demos", disable=not progress)]
+    # In this process, torch keeps the learner's thread count.
+    init = single_threaded_torch if workers > 1 else None
+    try:
+        results = map_jobs(_collect_episode, jobs, workers, initializer=init)
+        parts = list(tqdm(results, total=len(jobs), desc="demos", disable=not progress))
+    finally:
+        _ENVS.clear()  # environments built in this process are not needed after the warm start
     cat = {
         k: np.concatenate([p[k] for p in parts]) for k in ("psto", "proprio", "critic", "action", "returns")
     }

@@ -27,12 +27,13 @@ import numpy as np
 import rerun as rr
 
 from psto_mj.geometry import quat_to_mat
+from psto_mj.palette import EVADER_RGBA, PURSUER_RGBA, rgb8
 from psto_mj.perception.psto import PSTOConfig
 
 __all__ = ["EpisodeRerun", "ReplayRerun", "intent_image", "lidar_image"]
 
-PURSUER_RGB = ((38, 115, 242), (26, 191, 217), (115, 89, 242), (51, 153, 102))
-EVADER_RGB = (250, 140, 26)
+PURSUER_RGB = tuple(rgb8(c) for c in PURSUER_RGBA)
+EVADER_RGB = rgb8(EVADER_RGBA)
 INTENT_SCALE = 1.0  # |intent| mapped to full colour; evader values are V_e / distance, ~0.2..2
 TRACE_POINTS = 200
 """Trajectories show the last 200 positions (20 s): re-logging whole traces grows quadratically."""
@@ -137,7 +138,7 @@ class EpisodeRerun(_Rerun):
 
     def log_step(self, task: Any, timestep: Any, action: np.ndarray | None) -> None:
         """Log the task's current state; ``action`` is the one that led here (None after a reset)."""
-        from psto_mj.tasks.lidar import LIDAR_OFFSET
+        from psto_mj.tasks.lidar import lidar_origins
 
         n, cfg = self.n, task.config
         self.time(task.step_count, task.step_count * self.dt)
@@ -151,14 +152,14 @@ class EpisodeRerun(_Rerun):
             )
         state, perception = task.state, task.perception
         for i in range(n + 1):
-            self.drone(i, state["pos"][i])
-        origin = state["pos"][:n] + quat_to_mat(state["quat"][:n]) @ LIDAR_OFFSET
+            self.drone(i, state.pos[i])
+        origin = lidar_origins(state.pos[:n], quat_to_mat(state.quat[:n]))
         for i in range(n):
-            self.cloud(i, perception["clouds"][i], origin[i], state["quat"][i])
-            self.psto_images(i, perception["psto"][i])
+            self.cloud(i, perception.clouds[i], origin[i], state.quat[i])
+            self.psto_images(i, perception.psto[i])
             if action is not None:
                 self.action(i, np.asarray(action)[i])
-        self.prediction(perception["evader_prediction"][0])
+        self.prediction(perception.evader_prediction[0])
         if action is not None and timestep.reward is not None:
             self.rec.log("reward/total", rr.Scalars(float(timestep.reward)))
             for term, value in task.reward_terms.items():

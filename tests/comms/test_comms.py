@@ -1,4 +1,4 @@
-"""Radio link statistics, batch Kalman filter vs filterpy, and the shared-state estimator (SPEC §5)."""
+"""Radio link statistics, batch Kalman filter vs filterpy, and the shared-state estimator."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 
 from psto_mj.comms import LinkConfig, RadioLink, SharedStateEstimator, TrackBank, TrackerConfig
+from psto_mj.validation import ConfigError
 
 DT = 0.1  # control step of the simulator
 
@@ -90,7 +91,7 @@ def test_deliver_returns_only_arrived_messages_in_arrival_order():
         assert np.all(m.receiver != m.sender)
         for r in range(3):  # a stamp older than one already delivered to the same receiver = reordering
             reordered += int(np.any(np.diff(m.stamp[(m.receiver == r) & (m.sender == 0)]) < 0))
-        assert np.all(link._pending[:, 0] > t)  # what stays queued has not arrived yet
+        assert link.next_arrival > t  # what stays queued has not arrived yet
     assert reordered > 0  # jitter 0.1 s > send period: messages do overtake each other
 
 
@@ -458,9 +459,20 @@ def test_link_noise_hits_transmitted_states_only():
     ],
 )
 def test_config_validation_names_field_and_value(cls, field, value):
-    with pytest.raises(ValueError, match=rf"{cls.__name__}\.{field}=.*allowed") as info:
+    with pytest.raises(ConfigError, match=rf"^{cls.__name__}\.{field} must be .+, got ") as info:
         cls(**{field: value})
     assert repr(value) in str(info.value)
+
+
+def test_config_accepts_unbounded_rate_and_age_and_numpy_bool():
+    assert LinkConfig(send_rate_hz=math.inf, enabled=np.bool_(False)).send_rate_hz == math.inf
+    assert TrackerConfig(max_age=math.inf).max_age == math.inf
+    for owner, make in (
+        ("RadioLink.num_nodes", lambda: RadioLink(0, LinkConfig(), np.random.default_rng(0))),
+        ("TrackBank.num_tracks", lambda: TrackBank(True, TrackerConfig())),
+    ):
+        with pytest.raises(ConfigError, match=rf"^{owner} must be an integer >= 1, got "):
+            make()
 
 
 def test_estimator_rejects_bad_input():
@@ -471,14 +483,14 @@ def test_estimator_rejects_bad_input():
     bad[1, 2] = math.nan
     with pytest.raises(ValueError, match=r"not finite for pursuers \[1\]"):
         est.step(0.1, bad)
-    with pytest.raises(ValueError, match="evader_state is None"):
+    with pytest.raises(ValueError, match="evader_state must be given"):
         est.step(0.1, np.zeros((2, 6)), None, True)
     est.step(0.1, np.zeros((2, 6)))
     with pytest.raises(ValueError, match="must exceed"):
         est.step(0.1, np.zeros((2, 6)))
     with pytest.raises(ValueError, match="not finite"):
         TrackBank(2, TrackerConfig()).update([1], 0.0, [[math.inf, 0.0, 0.0]], [[0.0, 0.0, 0.0]])
-    with pytest.raises(ValueError, match="outside"):
+    with pytest.raises(ValueError, match=r"track_ids must lie in \[0, 1\], got \[2\]"):
         TrackBank(2, TrackerConfig()).update([2], 0.0, [[0.0, 0.0, 0.0]], [[0.0, 0.0, 0.0]])
     link = RadioLink(2, LinkConfig(), np.random.default_rng(0))
     with pytest.raises(ValueError, match="senders"):

@@ -17,6 +17,7 @@ import pytest
 
 from psto_mj import evaluate
 from psto_mj.evaluate import CSV_COLUMNS, Condition, episode_seed, main
+from psto_mj.evaluation import grid
 
 SHORT = ["--episode-steps", "40", "--override", "capture_radius=2.5", "--quiet"]
 TINY = ["--speeds", "0.3", "--obstacles", "3", "--episodes", "3", *SHORT]
@@ -45,7 +46,7 @@ def test_csv_leaves_capture_time_blank_without_captures(tmp_path: Path) -> None:
 
 
 def test_two_runs_and_worker_counts_give_identical_outputs(tmp_path: Path, monkeypatch) -> None:
-    monkeypatch.setattr(evaluate, "CHUNK", 1)  # workers then interleave episodes of one environment
+    monkeypatch.setattr(grid, "CHUNK", 1)  # workers then interleave episodes of one environment
     args = ["--controller", "apf,janosov", "--compare", *TINY]
     # Two runs, in this process and on two spawned workers (which share the episodes of each env).
     a = _run(tmp_path, "a", *args, "--workers", "1")
@@ -143,6 +144,8 @@ def _usage_error(capsys: pytest.CaptureFixture, argv: list[str]) -> str:
         (["--controller", "apf", "--episodes", "0"], "--episodes: must be an integer >= 1, got 0"),
         (["--controller", "apf", "--workers", "0"], "--workers: must be an integer >= 1, got 0"),
         (["--controller", "apf", "--override", "nosuch=1"], "--override: unknown TaskConfig option 'nosuch'"),
+        (["--controller", "apf", "--override", "nosuch"], "--override 'nosuch': expected KEY=VALUE"),
+        (["--rebuild", "."], "--rebuild: . needs the run.json and episodes.jsonl of a run"),
         (
             ["--controller", "apf", "--episode-steps", "0"],
             "--episode-steps: TaskConfig.episode_steps must be",

@@ -66,7 +66,7 @@ def test_aggregate_without_or_with_one_capture() -> None:
 
 
 def test_paper_results_transcription() -> None:
-    # The cells BASELINES.md quotes, 2-vs-1 with 3 obstacles.
+    # A cell of each method, 2-vs-1 with 3 obstacles.
     assert paper_value("Angelani", 0.8, 3, 2) == (97.22, 119.05)
     assert paper_value("APF", 1.2, 3, 2) == (36.81, 144.38)
     assert paper_value("Janosov", 1.6, 3, 2) == (15.28, 211.68)

@@ -15,13 +15,8 @@ from psto_mj.perception.predictor import (
     default_weights_path,
     make_predictor,
 )
-from psto_mj.predictor_train import (
-    DISP_SCALE,
-    EvaderLSTM,
-    TrainConfig,
-    closed_loop,
-    simulate_track,
-)
+from psto_mj.training.predictor_data import simulate_track
+from psto_mj.training.predictor_fit import DISP_SCALE, EvaderLSTM, FitConfig, closed_loop
 
 DT, H = 0.1, 10
 
@@ -107,7 +102,7 @@ def test_closed_loop_without_occlusion_is_the_clean_forward() -> None:
     occ[:, 10:15] = True
     eff, pred = closed_loop(model, xy, occ, torch.zeros(4, dtype=torch.long), DISP_SCALE, 9.0)
     torch.testing.assert_close(eff[:, 10:15], eff[:, 9:14] + pred[:, 9:14, 0])
-    assert TrainConfig().occluded_fraction > 0
+    assert FitConfig().occluded_fraction > 0
 
 
 def test_shorter_horizon_is_a_prefix(lstm: LSTMPredictor) -> None:
@@ -176,7 +171,7 @@ def test_task_runs_with_the_lstm_predictor() -> None:
     assert isinstance(env.task._perception.intent.predictor, LSTMPredictor)
     for _ in range(15):
         env.step(np.zeros((2, 2)))
-    pred = env.task.perception["evader_prediction"]
+    pred = env.task.perception.evader_prediction
     assert pred.shape == (2, H + 1, 3) and np.isfinite(pred).all()
     # The first waypoint is within one fast step of the current effective position.
     assert np.linalg.norm(pred[:, 1, :2] - pred[:, 0, :2], axis=-1).max() < 0.5

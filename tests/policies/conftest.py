@@ -20,7 +20,7 @@ def _closest_approach(
     ts = env.reset()
 
     def nearest() -> float:
-        pos = env.task.state["pos"]
+        pos = env.task.state.pos
         return float(np.linalg.norm(pos[:2, :2] - pos[2, :2], axis=1).min())
 
     d0 = closest = nearest()

@@ -1,4 +1,4 @@
-"""Heuristic pursuers on hand-built observations: the BASELINES.md formulas, checked by hand."""
+"""Heuristic pursuers on hand-built observations: the formulas of docs/baselines.md, checked by hand."""
 
 from __future__ import annotations
 

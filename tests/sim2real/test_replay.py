@@ -192,7 +192,10 @@ def test_unsorted_and_duplicated_stamps_are_repaired(tmp_path):
         (["/nonexistent/log", "--pursuers", "0,1", "--evader", "2"], "no such file"),
         (["{policy}", "--pursuers", "0,1", "--evader", "2"], "not a flight log"),
         (["{log}", "--pursuers", "0,1", "--evader", "2", "--policy", "/nonexistent.onnx"], "does not exist"),
-        (["{log}", "--pursuers", "0,1", "--evader", "2", "--arena-radius", "-1"], "arena radius"),
+        (
+            ["{log}", "--pursuers", "0,1", "--evader", "2", "--arena-radius", "-1"],
+            "--arena-radius: Boundary.radius must be a finite number > 0, got -1.0",
+        ),
     ],
 )
 def test_cli_errors_are_one_line(argv, match, tmp_path, capsys):

@@ -7,8 +7,8 @@ import numpy as np
 import scenes
 from rerun.chunk import RrdReader
 
-from psto_mj.evaluation.rollout import run_episode
 from psto_mj.policies.learned import LearnedPolicy
+from psto_mj.policies.rollout import run_episode
 from psto_mj.tasks import make_env
 from psto_mj.viz.recording import EpisodeRerun, intent_image, lidar_image
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from psto_mj.evaluation.rollout import run_episode
 from psto_mj.policies import make_controller
+from psto_mj.policies.rollout import run_episode
 from psto_mj.tasks import make_env
 from psto_mj.tasks.config import EvaderConfig
 from psto_mj.tasks.evader import APFEvader
@@ -88,7 +88,7 @@ def test_evader_keeps_moving_and_does_not_get_stuck_in_corners():
             env,
             ctl,
             seed=seed,
-            callback=lambda e, ts, a, rows=rows: rows.append(e.task.state["pos"][:, :2].copy()),
+            callback=lambda e, ts, a, rows=rows: rows.append(e.task.state.pos[:, :2].copy()),
         )
         pos = np.array(rows)
         track = pos[:, -1]
@@ -122,10 +122,10 @@ def test_evader_escapes_a_wall_obstacle_corner():
     ctl = make_controller("janosov")
     ctl.reset(task.config)
     obs = env.step(np.zeros((2, 2))).observation
-    start = task.state["pos"][-1, :2].copy()
+    start = task.state.pos[-1, :2].copy()
     for _ in range(40):
         ts = env.step(ctl.act(obs))
         obs = ts.observation
         if ts.last():
             break
-    assert np.linalg.norm(task.state["pos"][-1, :2] - start) > 2.0 or task.outcome == "escape"
+    assert np.linalg.norm(task.state.pos[-1, :2] - start) > 2.0 or task.outcome == "escape"

@@ -141,12 +141,12 @@ def test_line_of_sight_is_blocked_by_obstacles():
     )  # obstacle between pursuer 0 and the evader
     task = env.task
     seen = task._perception._line_of_sight(
-        env.physics.model.ptr, env.physics.data.ptr, task._read_state()["pos"]
+        env.physics.model.ptr, env.physics.data.ptr, task._read_state().pos
     )
     np.testing.assert_array_equal(seen, [False, True])
     place(env, [(0.0, 0.0), (0.0, 3.0), (4.0, 0.0)], [(-5.0, -5.0)])
     seen = task._perception._line_of_sight(
-        env.physics.model.ptr, env.physics.data.ptr, task._read_state()["pos"]
+        env.physics.model.ptr, env.physics.data.ptr, task._read_state().pos
     )
     np.testing.assert_array_equal(seen, [True, True])
 
@@ -154,9 +154,9 @@ def test_line_of_sight_is_blocked_by_obstacles():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"pattern": "spiral"}, "pattern must be one of"),
-        ({"azimuth_rays": 0}, "azimuth_rays must be an integer"),
-        ({"elev_min_deg": 30.0}, "elevation must satisfy"),
+        ({"pattern": "spiral"}, "LidarConfig.pattern must be 'grid' or 'livox', got 'spiral'"),
+        ({"azimuth_rays": 0}, r"azimuth_rays must be an integer in \[1, 100000\], got 0"),
+        ({"elev_min_deg": 30.0}, r"elev_max_deg must be a number in \(30, 90\]"),
         ({"dropout": (0.5, 0.2)}, "dropout must be an interval"),
     ],
 )

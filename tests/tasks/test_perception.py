@@ -16,8 +16,8 @@ IDEAL = {"link.enabled": False, "lidar.noise": False, "predictor": "cv"}
 
 def sensor_frame(points, s, i):
     """World points in pursuer i's PSTO frame (body axes, origin at its LiDAR)."""
-    origin = s["pos"][i] + quat_to_mat(s["quat"][i]) @ LIDAR_OFFSET
-    return world_to_body(np.atleast_2d(points), origin, s["quat"][i])
+    origin = s.pos[i] + quat_to_mat(s.quat[i]) @ LIDAR_OFFSET
+    return world_to_body(np.atleast_2d(points), origin, s.quat[i])
 
 
 def teleport(env, xy):
@@ -40,10 +40,10 @@ def test_intent_channel_puts_evader_and_teammate_in_the_projected_cells():
     cfg = PSTOConfig()
     psto = obs["psto"][0, 1]
     # The evader at rest: all K+1 prediction points coincide, so the cell holds V_e / |p| (k = 0).
-    ev_body = sensor_frame(s["pos"][2], s, 0)[0]
+    ev_body = sensor_frame(s.pos[2], s, 0)[0]
     r, c, _ = project(ev_body, cfg)
     assert psto[r, c] == pytest.approx(cfg.v_evader / np.linalg.norm(ev_body), rel=1e-4)
-    mate_body = sensor_frame(s["pos"][1], s, 0)[0]
+    mate_body = sensor_frame(s.pos[1], s, 0)[0]
     r2, c2, _ = project(mate_body, cfg)
     assert psto[r2, c2] == pytest.approx(-cfg.v_teammate / np.linalg.norm(mate_body), rel=1e-4)
     # Azimuth 0 and +90 degrees, and 9 cm below the LiDAR: row 1 (-5..0 degrees), not on the edge.
@@ -86,9 +86,9 @@ def test_proprio_is_quaternion_body_velocity_rates_and_previous_action():
         obs = env.step(np.array([[0.5, -0.3]])).observation
     s = env.task.state
     p = obs["proprio"][0]
-    np.testing.assert_allclose(p[:4], s["quat"][0], atol=1e-6)
-    np.testing.assert_allclose(p[4:7], quat_to_mat(s["quat"][0]).T @ s["vel"][0], atol=1e-5)
-    np.testing.assert_allclose(p[7:10], s["omega"][0], atol=1e-6)
+    np.testing.assert_allclose(p[:4], s.quat[0], atol=1e-6)
+    np.testing.assert_allclose(p[4:7], quat_to_mat(s.quat[0]).T @ s.vel[0], atol=1e-5)
+    np.testing.assert_allclose(p[7:10], s.omega[0], atol=1e-6)
     np.testing.assert_allclose(p[10:], [0.5, -0.3], atol=1e-6)
 
 
@@ -103,6 +103,6 @@ def test_lossy_link_estimates_stay_close_to_the_truth():
         for i in range(3):
             for j in range(3):
                 if i != j and np.isfinite(est[i, j]).all():
-                    errors.append(np.linalg.norm(est[i, j, :3] - s["pos"][j]))
+                    errors.append(np.linalg.norm(est[i, j, :3] - s.pos[j]))
     assert len(errors) > 150
     assert np.sqrt(np.mean(np.square(errors))) < 0.15

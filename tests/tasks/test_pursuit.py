@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from psto_mj.evaluation.rollout import run_episode
 from psto_mj.policies import make_controller
+from psto_mj.policies.rollout import run_episode
 from psto_mj.tasks import make_env
 from psto_mj.tasks.pursuit import GLOBAL_STATE_DIM
 
@@ -43,7 +43,7 @@ def test_same_seed_same_episode():
         env = make_env(2, 6, 1.4, seed=seed)
         ctl = make_controller("janosov")
         rows = []
-        result = run_episode(env, ctl, callback=lambda e, ts, a: rows.append(e.task.state["pos"].copy()))
+        result = run_episode(env, ctl, callback=lambda e, ts, a: rows.append(e.task.state.pos.copy()))
         return result, np.array(rows)
 
     (r1, t1), (r2, t2), (_, t3) = trajectory(7), trajectory(7), trajectory(8)
@@ -187,8 +187,8 @@ def test_domain_randomisation_changes_airframes_and_still_flies():
         ({"num_pursuers": 7}, r"num_pursuers must be an integer in \[1, 4\], got 7"),
         ({"num_pursuers": 0}, r"num_pursuers must be an integer in \[1, 4\], got 0"),
         ({"num_obstacles": 12}, r"num_obstacles must be an integer in \[0, 9\], got 12"),
-        ({"evader_speed": -1.0}, r"evader_speed must be a number in \[0.0, 2.5\], got -1.0"),
-        ({"evader_speed": 3.0}, r"evader_speed must be a number in \[0.0, 2.5\], got 3.0"),
+        ({"evader_speed": -1.0}, r"TaskConfig.evader_speed must be a number in \[0, 2.5\], got -1.0"),
+        ({"evader_speed": 3.0}, r"TaskConfig.evader_speed must be a number in \[0, 2.5\], got 3.0"),
         ({"bogus": 1}, r"unknown TaskConfig option 'bogus'"),
         ({"reward": {"w_tim": 1}}, r"unknown RewardConfig option 'w_tim'.*w_time"),
     ],

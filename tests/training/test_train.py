@@ -14,7 +14,8 @@ import torch
 
 from psto_mj.policies.learned import LearnedPolicy, PolicyLoadError
 from psto_mj.tasks.pursuit import GLOBAL_STATE_DIM
-from psto_mj.train import config_from_checkpoint, load_checkpoint, make_config, parse_settings
+from psto_mj.training.checkpoints import load_checkpoint
+from psto_mj.training.config import config_from_checkpoint, make_config, parse_settings
 from psto_mj.training.curriculum import Curriculum, Stage
 from psto_mj.training.vecenv import PursuitVecEnv
 
@@ -158,6 +159,26 @@ def test_bad_inputs_get_clear_errors(tmp_path):
         make_config("nope")
     with pytest.raises(ValueError, match="schedule must be 'adaptive' or 'fixed', got 'cosine'"):
         make_config("smoke", schedule="cosine")
+    r = run_cli("--preset", "smoke", "--stage", "99")
+    assert r.returncode == 2 and "--stage must be in [0, 8]" in r.stderr
+    # A slim policy file is a checkpoint, but not one training can resume from.
+    from psto_mj.policies.learned import shipped_policy_path
+
+    with pytest.raises(
+        PolicyLoadError, match="not a psto_mj training checkpoint: it lacks critic_state_dict"
+    ):
+        load_checkpoint(shipped_policy_path())
+
+
+def test_importing_the_command_line_leaves_the_environment_and_torch_alone():
+    code = (
+        "import os, sys, psto_mj; before = dict(os.environ); import psto_mj.train as t; "
+        "assert dict(os.environ) == before and 'torch' not in sys.modules; "
+        "assert t.make_config('smoke').rsl_rl_cfg(0.8)['algorithm']['class_name'] == "
+        "'psto_mj.training.runner:PursuitPPO'"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
 
 
 def test_an_incompatible_rsl_rl_is_named_not_blamed_on_the_weights(monkeypatch):

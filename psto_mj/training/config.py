@@ -1,0 +1,196 @@
+"""The training configuration: :class:`TrainConfig`, its presets and its ``--set`` overrides.
+
+A :class:`TrainConfig` is everything a run depends on; it is saved as ``config.json`` and in
+every checkpoint (``train_config``), and :func:`config_from_checkpoint` rebuilds it from there,
+with :data:`BEFORE_OPTION` standing in for fields that did not exist when a checkpoint was written.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+from psto_mj.cli import parse_assignments
+from psto_mj.policies.learned import DEFAULT_ACTOR_CFG, beta_distribution_cfg
+from psto_mj.tasks.config import TaskConfig, apply_overrides
+from psto_mj.training.curriculum import DEFAULT_STAGES, Curriculum, Stage
+from psto_mj.validation import check_bool, check_choice, check_int, fail
+
+SCHEDULES = ("adaptive", "fixed")
+PPO_CLASS = "psto_mj.training.runner:PursuitPPO"
+"""rsl-rl builds the algorithm from this ``module:class`` path."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run depends on (saved as config.json and in every checkpoint)."""
+
+    preset: str = "default"
+    num_envs: int = 48
+    """rsl-rl environments = agent rows (worlds x pursuers); a multiple of 12 for teams of 2, 3, 4."""
+    workers: int = 2
+    """Simulation processes (0: simulate in the learner's process)."""
+    iterations: int = 2000
+    steps_per_env: int = 64
+    """Rollout length per iteration (policy steps per row)."""
+    save_interval: int = 25
+    seed: int = 0
+    learning_rate: float = 3e-4
+    epochs: int = 4
+    mini_batches: int = 4
+    clip: float = 0.2
+    gamma: float = 0.99
+    lam: float = 0.95
+    entropy_coef: float = 0.003
+    value_loss_coef: float = 1.0
+    desired_kl: float = 0.01
+    schedule: str = "adaptive"
+    """Learning-rate schedule: ``adaptive`` (rsl-rl's KL-driven one, towards ``desired_kl``) or
+    ``fixed`` (``learning_rate`` throughout; also on ``--resume``, overriding the saved optimiser's)."""
+    max_grad_norm: float = 1.0
+    clipped_value_loss: bool = False
+    """PPO's value clipping (rsl-rl's default): keeps each value within ``clip`` of the rollout's per
+    update, which with returns of +-30 lets the critic move 0.2 per iteration; off by default."""
+    mixed_precision: bool = False
+    """bf16 autocast in the update (faster on CPUs with AMX; check the PPO ratios if you turn it on)."""
+    learner_threads: int = 2
+    actor: dict = field(default_factory=lambda: json.loads(json.dumps(DEFAULT_ACTOR_CFG)))
+    critic_hidden: tuple[int, ...] = (256, 256)
+    advance_at: float = 0.75
+    window: int = 200
+    min_episodes: int = 200
+    stages: tuple[dict, ...] = tuple(dataclasses.asdict(s) for s in DEFAULT_STAGES)
+    task: dict = field(default_factory=lambda: {"randomization": {"enabled": True}})
+    """TaskConfig overrides for training (domain randomisation on)."""
+    bc_controller: str = "angelani"
+    """Heuristic cloned into the actor before PPO (psto_mj.training.warm_start); "" for none."""
+    bc_episodes: int = 300
+    """Demonstration episodes for the warm start (0: no warm start)."""
+    bc_epochs: int = 8
+    bc_stages: int = 5
+    """The demonstrations cycle through the first ``bc_stages`` curriculum stages."""
+
+    def __post_init__(self) -> None:
+        owner = "TrainConfig"
+        for name in ("num_envs", "iterations", "steps_per_env", "save_interval", "epochs", "mini_batches"):
+            check_int(owner, name, getattr(self, name), lo=1)
+        check_int(owner, "workers", self.workers, lo=0)
+        check_bool(owner, "clipped_value_loss", self.clipped_value_loss)
+        check_bool(owner, "mixed_precision", self.mixed_precision)
+        check_choice(owner, "schedule", self.schedule, SCHEDULES)
+        if (self.num_envs * self.steps_per_env) % self.mini_batches:
+            rollout = self.num_envs * self.steps_per_env
+            fail(
+                owner, "mini_batches", f"a divisor of num_envs x steps_per_env ({rollout})", self.mini_batches
+            )
+        self.curriculum()  # validates the stages
+        apply_overrides(TaskConfig(), self.task)  # validates the task overrides
+
+    def curriculum(self) -> Curriculum:
+        stages = tuple(
+            Stage(**{**s, "speed": tuple(s["speed"]), "obstacles": tuple(s["obstacles"])})
+            for s in self.stages
+        )
+        return Curriculum(stages, self.advance_at, self.window, self.min_episodes)
+
+    def rsl_rl_cfg(self, max_speed: float) -> dict[str, Any]:
+        """The runner configuration rsl-rl 6.x reads."""
+        return {
+            "num_steps_per_env": self.steps_per_env,
+            # rsl-rl asks PursuitRunner to save after every iteration (latest.pt); PursuitRunner keeps
+            # model_<N>.pt every TrainConfig.save_interval iterations.
+            "save_interval": 1,
+            "obs_groups": {"actor": ["psto", "proprio"], "critic": ["critic"]},
+            "check_for_nan": True,
+            "logger": "tensorboard",
+            "algorithm": {
+                "class_name": PPO_CLASS,
+                "learner_threads": self.learner_threads,
+                "learning_rate": self.learning_rate,
+                "num_learning_epochs": self.epochs,
+                "num_mini_batches": self.mini_batches,
+                "clip_param": self.clip,
+                "gamma": self.gamma,
+                "lam": self.lam,
+                "entropy_coef": self.entropy_coef,
+                "value_loss_coef": self.value_loss_coef,
+                "desired_kl": self.desired_kl,
+                "schedule": self.schedule,
+                "max_grad_norm": self.max_grad_norm,
+                "use_clipped_value_loss": self.clipped_value_loss,
+                "use_mixed_precision": self.mixed_precision,
+            },
+            "actor": {
+                "class_name": "psto_mj.policies.actor:PSTOActor",
+                **self.actor,
+                "distribution_cfg": beta_distribution_cfg(max_speed),
+            },
+            "critic": {
+                "class_name": "MLPModel",
+                "hidden_dims": list(self.critic_hidden),
+                "activation": "elu",
+                "obs_normalization": True,
+            },
+        }
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # Minutes on 2 cores: checks that everything runs end to end (does not learn much).
+    "smoke": {
+        "num_envs": 12,
+        "workers": 2,
+        "iterations": 30,
+        "steps_per_env": 32,
+        "save_interval": 10,
+        "epochs": 2,
+        "mini_batches": 2,
+        "window": 20,
+        "min_episodes": 20,
+        "bc_episodes": 4,
+        "bc_epochs": 1,
+    },
+    # Learns on a laptop CPU in hours (see README for its curve).
+    "default": {},
+    # The paper's scale (1024 environments on a GPU in OmniDrones); use with many workers / torchrun.
+    "paper": {
+        "num_envs": 1032,
+        "workers": 16,
+        "iterations": 5000,
+        "steps_per_env": 32,
+        "mini_batches": 8,
+        "window": 1000,
+        "min_episodes": 2000,
+    },
+}
+
+BEFORE_OPTION: dict[str, Any] = {"schedule": "adaptive", "clipped_value_loss": True}
+"""How training behaved before each of these TrainConfig fields existed."""
+TUPLE_FIELDS = ("critic_hidden", "stages")
+"""TrainConfig fields that are tuples (JSON, in config.json, checkpoints and --set, has lists)."""
+
+
+def make_config(preset: str, **overrides: Any) -> TrainConfig:
+    """The preset's configuration with ``overrides`` (None: keep the preset's value)."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    values = {**PRESETS[preset], **{k: v for k, v in overrides.items() if v is not None}}
+    return TrainConfig(preset=preset, **values)
+
+
+def parse_settings(items: Iterable[str], flag: str = "--set") -> dict[str, Any]:
+    """``["key=value", ...]`` from ``--set`` as TrainConfig overrides (values parsed as JSON)."""
+    fields = {f.name for f in dataclasses.fields(TrainConfig)} - {"preset"}
+    values = parse_assignments(items, flag, fields)
+    return {k: tuple(v) if k in TUPLE_FIELDS and isinstance(v, list) else v for k, v in values.items()}
+
+
+def config_from_checkpoint(saved: dict[str, Any], **overrides: Any) -> TrainConfig:
+    """The TrainConfig a checkpoint recorded (``train_config``), with ``overrides`` (None: keep)."""
+    # Options added after a checkpoint was written take the value that checkpoint was trained with.
+    values = {**BEFORE_OPTION, **saved}
+    values.update({name: tuple(saved[name]) for name in TUPLE_FIELDS})
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    return TrainConfig(**values)

@@ -1,0 +1,322 @@
+"""A training run on rsl-rl: the PPO and runner subclasses, :class:`TrainingRun` and :func:`train`.
+
+The loop is rsl-rl's own ``OnPolicyRunner.learn``. :class:`PursuitRunner` writes psto_mj
+checkpoints (``latest.pt`` after every iteration, ``model_<N>.pt`` every ``save_interval``, both
+atomically), :class:`PursuitPPO` runs the rollout on one torch thread and the update on
+``learner_threads``, and rsl-rl's per-iteration callback writes progress.csv and the progress bar.
+
+Across GPUs (``torchrun``), rsl-rl runs its NCCL data-parallel PPO with one learner per GPU
+(``cuda:$LOCAL_RANK``); every rank simulates its own worlds with a seed offset by its rank,
+and only rank 0 writes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import sys
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.runners import OnPolicyRunner
+
+from psto_mj.policies.compat import library_mismatch, raised_in
+from psto_mj.policies.learned import LearnedPolicy, save_checkpoint
+from psto_mj.tasks.config import TaskConfig, apply_overrides, config_to_dict
+from psto_mj.training.checkpoints import load_into, make_payload
+from psto_mj.training.config import TrainConfig
+from psto_mj.training.progress import ProgressLog, plot_learning_curve, progress_row
+from psto_mj.training.threads import passive_openmp
+
+
+class PursuitPPO(PPO):
+    """rsl-rl's PPO with the thread policy of a shared 2-core machine.
+
+    The rollout runs on one torch thread: batch inference of a few dozen rows is fastest there,
+    and OpenMP threads that spin while the simulation workers hold the cores cost 100x (measured).
+    The update gets ``learner_threads``. ``update_seconds`` is the last update's wall time.
+    """
+
+    def __init__(self, *args: Any, learner_threads: int = 1, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.learner_threads = max(1, int(learner_threads))
+        self.update_seconds = 0.0
+
+    def update(self) -> tuple[dict[str, float], dict[str, float]]:
+        t0 = time.perf_counter()
+        torch.set_num_threads(self.learner_threads)
+        try:
+            return super().update()
+        finally:
+            torch.set_num_threads(1)
+            self.update_seconds = time.perf_counter() - t0
+
+
+class PursuitRunner(OnPolicyRunner):
+    """rsl-rl's ``OnPolicyRunner`` whose checkpoints are psto_mj's.
+
+    rsl-rl's loop calls :meth:`save` every ``save_interval`` iterations; the training run sets
+    that to 1, and this override writes ``latest.pt`` after every iteration and ``model_<N>.pt``
+    (N = iterations completed) every ``keep_every`` iterations and at the end, atomically, with
+    the payload ``make_payload()`` returns. A killed run thus loses at most one iteration.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        train_cfg: dict[str, Any],
+        log_dir: str | None,
+        device: str,
+        make_payload: Callable[[], dict[str, Any]],
+        keep_every: int,
+    ) -> None:
+        super().__init__(env, train_cfg, log_dir, device)
+        self.make_payload, self.keep_every = make_payload, keep_every
+        self.end_iteration: int | None = None
+        self._saved: int | None = None
+
+    @property
+    def completed(self) -> int:
+        """Iterations completed (rsl-rl counts the index of the last one)."""
+        last = self.current_learning_iteration
+        return 0 if last is None else last + 1
+
+    def save(self, path: str, infos: dict | None = None) -> None:  # noqa: ARG002 (rsl-rl's name)
+        n = self.completed
+        if n == self._saved or self.logger.log_dir is None:
+            return
+        payload = self.make_payload()
+        out = Path(self.logger.log_dir)
+        if n % self.keep_every == 0 or n == self.end_iteration:
+            save_checkpoint(out / f"model_{n}.pt", payload)
+        save_checkpoint(out / "latest.pt", payload)
+        self._saved = n
+
+    def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
+        self.end_iteration = self.completed + num_learning_iterations
+        torch.set_num_threads(1)
+        # rsl-rl prints a report per iteration; TensorBoard and progress.csv hold the same numbers.
+        with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):
+            super().learn(num_learning_iterations, init_at_random_ep_len)
+
+
+class TrainingRun:
+    """One training run: the worlds, rsl-rl's runner, the curriculum, progress rows, checkpoints.
+
+    Args:
+        cfg: the configuration.
+        out: the run directory (None: write nothing).
+        resume: a checkpoint's payload to continue from (``load_checkpoint``), or None.
+        quiet: no progress bars.
+        stage: continue (or start) in this curriculum stage with an empty success history,
+            instead of the checkpoint's stage and history.
+    """
+
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        out: Path | None,
+        resume: dict[str, Any] | None = None,
+        quiet: bool = False,
+        stage: int | None = None,
+    ) -> None:
+        from psto_mj.training.vecenv import PursuitVecEnv
+
+        passive_openmp()  # before the simulation workers start: they inherit it
+        self.cfg, self.out, self.quiet = cfg, out, quiet
+        rank = int(os.environ.get("RANK", "0"))
+        world = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = rank
+        device = f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}" if world > 1 else "cpu"
+        torch.set_num_threads(max(1, cfg.learner_threads))
+        torch.manual_seed(cfg.seed + 1000 * rank)
+        np.random.seed(cfg.seed + 1000 * rank)
+
+        self.task = apply_overrides(TaskConfig(), cfg.task)
+        self.curriculum = cfg.curriculum()
+        if resume is not None:
+            self.curriculum.load_state_dict(resume["curriculum"])
+        if stage is not None:
+            self.curriculum.load_state_dict({"stage": stage})
+        # Resumed runs continue with fresh episodes: the world seeds move on with the iteration.
+        seed = cfg.seed + 1000 * rank + (resume or {}).get("iteration", 0)
+        self.env = PursuitVecEnv(
+            cfg.num_envs,
+            self.curriculum,
+            cfg.task,
+            cfg.workers,
+            seed=seed,
+            max_episode_steps=self.task.episode_steps,
+        )
+        log_dir = str(out) if (out is not None and rank == 0) else None
+        try:
+            with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):  # rsl-rl prints the models
+                self.runner = PursuitRunner(
+                    self.env,
+                    cfg.rsl_rl_cfg(self.task.pursuer_max_speed),
+                    log_dir,
+                    device,
+                    self.checkpoint,
+                    cfg.save_interval,
+                )
+        except (TypeError, KeyError, AttributeError, ValueError) as err:
+            self.env.close()
+            if raised_in(err, "rsl_rl"):
+                raise library_mismatch("rsl-rl-lib", err) from err
+            raise
+        self.runner.iteration_callbacks.append(self._after_iteration)
+        self.samples = 0
+        self.wall = 0.0
+        self._returns: deque[float] = deque(maxlen=100)
+        self._progress: ProgressLog | None = None
+        if resume is not None:
+            load_into(self.runner.alg, resume)
+            if cfg.schedule == "fixed":  # the loaded optimiser carries the adaptive schedule's last rate
+                for group in self.runner.alg.optimizer.param_groups:
+                    group["lr"] = cfg.learning_rate
+                self.runner.alg.learning_rate = cfg.learning_rate
+            done = int(resume["iteration"])
+            self.runner.current_learning_iteration = done - 1 if done > 0 else None
+            self.samples = int(resume.get("samples", 0))
+            self.wall = float(resume.get("wall_time", 0.0))
+        elif cfg.bc_episodes > 0 and cfg.bc_controller:
+            self.warm_start()
+
+    @property
+    def iteration(self) -> int:
+        """PPO iterations completed (the index of the next one)."""
+        return self.runner.completed
+
+    def warm_start(self) -> None:
+        """Clone ``bc_controller`` into the actor (and fit the critic) before the first PPO iteration."""
+        from psto_mj.training.warm_start import clone, collect
+
+        cfg = self.cfg
+        t0 = time.time()
+        stages = list(self.curriculum.stages[: max(1, cfg.bc_stages)])
+        demos = collect(
+            cfg.bc_controller,
+            stages,
+            cfg.bc_episodes,
+            cfg.task,
+            cfg.workers,
+            cfg.seed,
+            cfg.gamma,
+            progress=not self.quiet,
+        )
+        torch.set_num_threads(max(1, cfg.learner_threads))
+        stats = clone(self.runner.alg, demos, cfg.bc_epochs, seed=cfg.seed, progress=not self.quiet)
+        self.wall += time.time() - t0
+        stats.update(
+            samples=len(demos),
+            seconds=round(time.time() - t0, 1),
+            controller=cfg.bc_controller,
+            capture_rate=demos.outcomes.count("capture") / len(demos.outcomes),
+        )
+        if self.out is not None and self.rank == 0:
+            (self.out / "warm_start.json").write_text(json.dumps(stats, indent=2))
+
+    def checkpoint(self) -> dict[str, Any]:
+        """The payload of a checkpoint of the run as it stands."""
+        return make_payload(
+            self.runner.alg.save(),
+            iteration=self.iteration,
+            samples=self.samples,
+            wall_time=self.wall,
+            curriculum=self.curriculum,
+            cfg=self.cfg,
+            task=self.task,
+        )
+
+    def learn(self, iterations: int) -> None:
+        """Run ``iterations`` more PPO iterations (Ctrl-C: latest.pt holds the last one completed)."""
+        from tqdm import tqdm
+
+        self._bar = tqdm(
+            total=iterations, desc="train", unit="it", disable=self.quiet or self.rank != 0, mininterval=2.0
+        )
+        if self.out is not None and self.rank == 0:
+            self._progress = ProgressLog(self.out, self.iteration)
+        self._last = time.time()
+        try:
+            self.runner.learn(iterations)
+        except KeyboardInterrupt:
+            print(f"\ninterrupted: latest.pt holds iteration {self.iteration}", file=sys.stderr)
+            raise
+        finally:
+            self._bar.close()
+            if self._progress is not None:
+                self._progress.close()
+                self._progress = None
+
+    def _after_iteration(self, runner: PursuitRunner, it: int, loss: dict, stats: dict) -> None:
+        """rsl-rl's per-iteration callback: bookkeeping, progress row and bar."""
+        now = time.time()
+        total, self._last = now - self._last, now
+        learn = runner.alg.update_seconds
+        rollout = self.cfg.steps_per_env * self.cfg.num_envs
+        self.samples += rollout
+        self.wall += total
+        episodes = self.env.pop_finished()
+        self._returns.extend(ep["return"] for ep in episodes)
+        row = progress_row(
+            iteration=it,
+            samples=self.samples,
+            wall_time=self.wall,
+            stage=self.curriculum.stage,
+            curriculum_success_rate=self.curriculum.success_rate,
+            outcomes=[ep["outcome"] for ep in episodes],
+            returns=self._returns,
+            collect=total - learn,
+            learn=learn,
+            rollout_samples=rollout,
+            loss=loss,
+            learning_rate=self.runner.alg.learning_rate,
+        )
+        if self._progress is not None:
+            self._progress.write(row)
+        self._bar.update(1)
+        self._bar.set_postfix(
+            stage=row["stage"],
+            sr=f"{row['success_rate']:.2f}",
+            ret=f"{row['mean_return']:.1f}",
+            fps=int(row["samples_per_s"]),
+        )
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def train(
+    cfg: TrainConfig,
+    out: Path,
+    resume: dict[str, Any] | None = None,
+    quiet: bool = False,
+    stage: int | None = None,
+) -> Path:
+    """Run training into ``out`` (see :class:`TrainingRun`); returns the exported ONNX policy's path."""
+    out.mkdir(parents=True, exist_ok=True)
+    run = TrainingRun(cfg, out, resume, quiet, stage)
+    try:
+        if run.rank == 0:
+            (out / "config.json").write_text(
+                json.dumps({"train": dataclasses.asdict(cfg), "task": config_to_dict(run.task)}, indent=2)
+            )
+        remaining = cfg.iterations - run.iteration
+        if remaining > 0:
+            run.learn(remaining)
+    finally:
+        run.close()
+    onnx_path = out / "policy.onnx"
+    if run.rank == 0:
+        LearnedPolicy(out / "latest.pt").export_onnx(onnx_path)
+        plot_learning_curve(out)
+    return onnx_path
