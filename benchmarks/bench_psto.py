@@ -13,6 +13,7 @@ import os
 import time
 
 import numpy as np
+from common import random_cloud
 
 TARGET_MS = 0.5
 
@@ -25,16 +26,6 @@ def _parse() -> argparse.Namespace:
     p.add_argument("--cpu", type=int, default=0, help="core to pin the process to")
     p.add_argument("--seed", type=int, default=0)
     return p.parse_args()
-
-
-def _frame(rng: np.random.Generator, n: int) -> np.ndarray:
-    """A Mid-360-like body-frame cloud: float32, ranges 0.3-12 m, elevations -15..25 deg, 1 % NaN."""
-    r = rng.uniform(0.3, 12.0, n)
-    az = rng.uniform(-np.pi, np.pi, n)
-    el = np.radians(rng.uniform(-15.0, 25.0, n))
-    pts = np.stack([r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)], axis=1)
-    pts[rng.random(n) < 0.01] = np.nan  # driver drop-outs
-    return pts.astype(np.float32)
 
 
 def _time(fn, repeats: int) -> np.ndarray:
@@ -69,7 +60,7 @@ def main() -> None:
 
     cfg = PSTOConfig()
     rng = np.random.default_rng(args.seed)
-    frames = [_frame(rng, args.points) for _ in range(args.agents)]
+    frames = [random_cloud(rng, args.points, (-15.0, 25.0), nan_fraction=0.01) for _ in range(args.agents)]
     k = np.arange(cfg.horizon + 1)[:, None]
     evader = np.array([3.0, 1.0, 0.5]) + k * np.array([0.1, 0.05, 0.0])
     teammates = extrapolate_constant_velocity(

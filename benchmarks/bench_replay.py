@@ -25,6 +25,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from common import random_cloud
 
 
 def _parse() -> argparse.Namespace:
@@ -35,14 +36,6 @@ def _parse() -> argparse.Namespace:
     p.add_argument("--cpu", type=int, default=None, help="core to pin the process to")
     p.add_argument("--seed", type=int, default=0)
     return p.parse_args()
-
-
-def _cloud(rng: np.random.Generator, n: int) -> np.ndarray:
-    """Body-frame points, ranges 0.3-12 m, elevations -7..52 deg (a Mid-360's field of view)."""
-    r = rng.uniform(0.3, 12.0, n)
-    az = rng.uniform(-np.pi, np.pi, n)
-    el = np.radians(rng.uniform(-7.0, 52.0, n))
-    return np.stack([r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az), r * np.sin(el)], 1)
 
 
 def write_log(path: Path, args: argparse.Namespace) -> None:
@@ -62,7 +55,7 @@ def write_log(path: Path, args: argparse.Namespace) -> None:
                 w.write_odometry(d, t0 + t, p, yaw_quat(a), v, log_time=t0 + t + 0.05)
             if k % max(1, int(round(0.1 * args.odom_hz))) == 0:
                 for d in (0, 1):
-                    pts = _cloud(rng, args.points).astype(np.float32)
+                    pts = random_cloud(rng, args.points, (-7.0, 52.0))
                     w.write_cloud(d, t0 + t, pts, log_time=t0 + t + 0.02, extra_fields=cloud_fields(pts))
 
 

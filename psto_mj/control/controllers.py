@@ -104,19 +104,12 @@ class CascadedController:
         n = self.num_drones
         args = [np.ascontiguousarray(a, dtype=np.float64).reshape(n, -1) for a in (pos, quat, vel, omega)]
         thrust = np.empty((n, 4))
-        cascade(
-            *args,
-            self.v_ref,
-            self.z_ref,
-            self.yaw_ref,
-            self._prm,
-            self.int_v,
-            self.int_w,
-            self.dt,
-            thrust,
-            self.saturated,
-        )
+        cascade(*args, *self._setpoints_and_gains(), thrust, self.saturated)
         return thrust
+
+    def _setpoints_and_gains(self) -> tuple:
+        """The cascade's arguments between the states and the outputs (views, not copies)."""
+        return (self.v_ref, self.z_ref, self.yaw_ref, self._prm, self.int_v, self.int_w, self.dt)
 
     def bind_mujoco_layout(self, qpos_adr: np.ndarray, qvel_adr: np.ndarray, ctrl_adr: np.ndarray) -> None:
         """Remember where each drone's free joint and first rotor sit in qpos / qvel / ctrl."""
@@ -126,13 +119,7 @@ class CascadedController:
             qadr,
             vadr,
             cadr,
-            self.v_ref,
-            self.z_ref,
-            self.yaw_ref,
-            self._prm,
-            self.int_v,
-            self.int_w,
-            self.dt,
+            *self._setpoints_and_gains(),
             self._pos,
             self._quat,
             self._vel,

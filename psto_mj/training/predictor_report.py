@@ -124,6 +124,18 @@ def step_cost_us(predictor: LSTMPredictor, agents: int = 4, calls: int = 2000) -
     return float(np.median(times) * 1e6)
 
 
+def _rows(table: dict, suffix: str, ratio: bool) -> list[str]:
+    """Table rows per speed: ADE/FDE of the LSTM and both constant-velocity baselines."""
+    out = []
+    for speed, row in table.items():
+        la, lf, n = row["lstm" + suffix]
+        ca, cf, _ = row["cv_last2" + suffix]
+        va, vf, _ = row["cv_vel" + suffix]
+        cells = f"| {speed:.1f} | {n} | {la:.3f} | {lf:.3f} | {ca:.3f} | {cf:.3f} | {va:.3f} | {vf:.3f} |"
+        out.append(cells + (f" {la / min(ca, va):.2f} |" if ratio else ""))
+    return out
+
+
 def report_markdown(table: dict[float, dict], header: list[str]) -> str:
     """The accuracy report as markdown."""
     lines = [*header, ""]
@@ -134,14 +146,7 @@ def report_markdown(table: dict[float, dict], header: list[str]) -> str:
         "| CV true-vel ADE | CV true-vel FDE | LSTM / best CV ADE |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for speed, row in table.items():
-        la, lf, n = row["lstm"]
-        ca, cf, _ = row["cv_last2"]
-        va, vf, _ = row["cv_vel"]
-        lines.append(
-            f"| {speed:.1f} | {n} | {la:.3f} | {lf:.3f} | {ca:.3f} | {cf:.3f} | {va:.3f} | {vf:.3f} "
-            f"| {la / min(ca, va):.2f} |"
-        )
+    lines += _rows(table, "", ratio=True)
     lines += [
         "",
         "Occluded steps under eq. 4 (the previous prediction's first waypoint is the effective position;"
@@ -152,13 +157,7 @@ def report_markdown(table: dict[float, dict], header: list[str]) -> str:
         "| CV true-vel ADE | CV true-vel FDE |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for speed, row in table.items():
-        la, lf, n = row["lstm_occ"]
-        ca, cf, _ = row["cv_last2_occ"]
-        va, vf, _ = row["cv_vel_occ"]
-        lines.append(
-            f"| {speed:.1f} | {n} | {la:.3f} | {lf:.3f} | {ca:.3f} | {cf:.3f} | {va:.3f} | {vf:.3f} |"
-        )
+    lines += _rows(table, "_occ", ratio=False)
     lines.append("")
     lines.append(
         "ADE: mean Euclidean error over the 10 waypoints (m); FDE: error of the last one (1 s ahead)."
