@@ -1,4 +1,8 @@
-"""Trained PSTO policies as controllers: load a checkpoint (.pt) or an ONNX export (.onnx).
+"""Trained policies as controllers: load a checkpoint (.pt) or an ONNX export (.onnx).
+
+Two kinds of actor share this loader: the PSTO actor (``kind`` "psto", the default: the
+dual-stream CNN on ``psto`` + ``proprio``) and the privileged-state teacher (``kind``
+"teacher": :class:`~psto_mj.policies.teacher.EntitySetNetwork` on ``global_state``).
 
 A checkpoint written by ``python -m psto_mj.train`` holds the actor's weights and
 architecture, the PSTO encoder configuration it was trained with and the training task
@@ -21,7 +25,7 @@ import numpy as np
 import torch
 
 from psto_mj.perception.psto import PSTOConfig
-from psto_mj.policies.actor import PSTOActor, actor_obs_example
+from psto_mj.policies.actor import actor_obs_example
 from psto_mj.policies.base import Controller
 from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError, library_mismatch
 
@@ -33,6 +37,13 @@ DEFAULT_ACTOR_CFG: dict[str, Any] = {
     "activation": "elu",
     "encoder": {"channels": [8, 16]},
 }
+DEFAULT_TEACHER_CFG: dict[str, Any] = {
+    "kind": "teacher",
+    "hidden_dims": [256, 128],
+    "entity_dim": 64,
+    "activation": "elu",
+}
+ACTOR_KINDS = ("psto", "teacher")
 ACTOR_KEYS = ("actor_cfg", "actor_state_dict", "psto", "max_speed")
 """What every checkpoint holds: enough to rebuild the actor (:meth:`LearnedPolicy.save` writes only these)."""
 
@@ -56,7 +67,34 @@ def beta_distribution_cfg(max_speed: float) -> dict[str, Any]:
     }
 
 
-def build_actor(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> PSTOActor:
+def actor_kind(actor_cfg: dict[str, Any]) -> str:
+    """``psto`` or ``teacher`` (checkpoints written before the teacher existed have no ``kind``)."""
+    kind = actor_cfg.get("kind", "psto")
+    if kind not in ACTOR_KINDS:
+        raise PolicyLoadError(f"unknown actor kind {kind!r}; known: {', '.join(ACTOR_KINDS)}")
+    return kind
+
+
+def actor_obs_groups(actor_cfg: dict[str, Any]) -> list[str]:
+    """The observation groups the actor reads (the training VecEnv's names)."""
+    return ["critic"] if actor_kind(actor_cfg) == "teacher" else ["psto", "proprio"]
+
+
+def rsl_actor_cfg(actor_cfg: dict[str, Any], max_speed: float) -> dict[str, Any]:
+    """rsl-rl's model configuration (``class_name`` + keyword arguments) for ``actor_cfg``."""
+    cfg = {k: v for k, v in actor_cfg.items() if k not in ("class_name", "kind")}
+    cfg.setdefault("distribution_cfg", beta_distribution_cfg(max_speed))
+    if actor_kind(actor_cfg) == "psto":
+        return {"class_name": "psto_mj.policies.actor:PSTOActor", **cfg}
+    network = {k: cfg.pop(k) for k in ("hidden_dims", "entity_dim", "activation") if k in cfg}
+    return {
+        "class_name": "MLPModel",
+        "network_cfg": {"class_name": "psto_mj.policies.teacher:EntitySetNetwork", **network},
+        **cfg,
+    }
+
+
+def build_actor(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> torch.nn.Module:
     """The actor network exactly as training builds it (through rsl-rl) for these settings.
 
     Raises :class:`LibraryMismatchError` when rsl-rl cannot build even the default architecture
@@ -74,13 +112,19 @@ def build_actor(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -
         raise library_mismatch("rsl-rl-lib", err) from err
 
 
-def _build(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> PSTOActor:
-    obs = actor_obs_example(psto.rows, psto.cols)
-    groups = {"actor": ["psto", "proprio"]}
-    cfg = {k: v for k, v in actor_cfg.items() if k != "class_name"}
-    cfg.setdefault("distribution_cfg", beta_distribution_cfg(max_speed))
+def _build(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> torch.nn.Module:
+    from rsl_rl.utils import resolve_class
+    from tensordict import TensorDict
+
+    from psto_mj.tasks.kernels import GLOBAL_STATE_DIM
+
+    cls, cfg = resolve_class(rsl_actor_cfg(actor_cfg, max_speed))
+    if actor_kind(actor_cfg) == "teacher":
+        obs = TensorDict({"critic": torch.zeros(1, GLOBAL_STATE_DIM)}, batch_size=[1])
+    else:
+        obs = actor_obs_example(psto.rows, psto.cols)
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints a note about shared encoders
-        return PSTOActor(obs, groups, "actor", 2, **cfg)
+        return cls(obs, {"actor": actor_obs_groups(actor_cfg)}, "actor", 2, **cfg)
 
 
 def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
@@ -143,10 +187,15 @@ class LearnedPolicy(Controller):
 
     @classmethod
     def untrained(
-        cls, seed: int = 0, psto: PSTOConfig | None = None, max_speed: float = 0.8
+        cls,
+        seed: int = 0,
+        psto: PSTOConfig | None = None,
+        max_speed: float = 0.8,
+        actor_cfg: dict[str, Any] | None = None,
     ) -> LearnedPolicy:
-        """An actor with freshly initialised weights from ``seed`` (for pipelines that need a policy
-        before one is trained); it warns, because its actions mean nothing."""
+        """An actor (``actor_cfg``, default the PSTO actor) with freshly initialised weights from
+        ``seed`` (for pipelines that need a policy before one is trained); it warns, because its
+        actions mean nothing."""
         warnings.warn(
             "using an untrained actor (fixed seed); its actions are not a trained policy", stacklevel=2
         )
@@ -154,7 +203,7 @@ class LearnedPolicy(Controller):
         self.path, self._session = None, None
         self.psto = psto or PSTOConfig()
         self.max_speed = max_speed
-        self.actor_cfg = DEFAULT_ACTOR_CFG
+        self.actor_cfg = actor_cfg or DEFAULT_ACTOR_CFG
         self.meta = {}
         with torch.random.fork_rng():
             torch.manual_seed(seed)
@@ -203,8 +252,15 @@ class LearnedPolicy(Controller):
             model.SerializeToString(), opts, providers=["CPUExecutionProvider"]
         )
 
+    @property
+    def kind(self) -> str:
+        """``psto`` (acts on the PSTO and proprioception) or ``teacher`` (on ``global_state``)."""
+        return actor_kind(self.actor_cfg)
+
     def act_arrays(self, psto: np.ndarray, proprio: np.ndarray) -> np.ndarray:
         """Velocity commands (N, 2) for PSTO (N, 2, rows, cols) and proprioception (N, 12)."""
+        if self.kind != "psto":
+            raise ValueError(f"{self.path}: a {self.kind} policy acts on global_state; use act_state()")
         psto = np.ascontiguousarray(psto, dtype=np.float32)
         proprio = np.ascontiguousarray(proprio, dtype=np.float32)
         expected = (self.psto.rows, self.psto.cols)
@@ -218,14 +274,30 @@ class LearnedPolicy(Controller):
         with torch.inference_mode():
             return self._plain(torch.from_numpy(proprio), torch.from_numpy(psto)).numpy().astype(np.float64)
 
+    def act_state(self, global_state: np.ndarray) -> np.ndarray:
+        """Velocity commands (N, 2) of a teacher for its privileged ``global_state`` rows (N, D)."""
+        from psto_mj.tasks.kernels import GLOBAL_STATE_DIM
+
+        if self.kind != "teacher":
+            raise ValueError(f"{self.path}: a {self.kind} policy acts on the PSTO; use act_arrays()")
+        x = np.ascontiguousarray(global_state, dtype=np.float32)
+        if x.ndim != 2 or x.shape[1] != GLOBAL_STATE_DIM:
+            raise ValueError(f"teacher expects global_state (N, {GLOBAL_STATE_DIM}), got {x.shape}")
+        if self._session is not None:
+            return self._session.run(None, {"obs": x})[0].astype(np.float64)
+        with torch.inference_mode():
+            return self._plain(torch.from_numpy(x)).numpy().astype(np.float64)
+
     @property
     def _plain(self) -> torch.nn.Module:
-        """The actor on plain tensors (proprio, psto), without TensorDict overhead per call."""
+        """The actor on plain tensors, without TensorDict overhead per call."""
         if getattr(self, "_plain_module", None) is None:
             self._plain_module = self.actor.as_onnx().eval()
         return self._plain_module
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        if self.kind == "teacher":
+            return self.act_state(obs["global_state"])
         return self.act_arrays(obs["psto"], obs["proprio"])
 
     def save(self, path: str | Path) -> Path:
@@ -249,8 +321,8 @@ class LearnedPolicy(Controller):
         return path
 
     def export_onnx(self, path: str | Path) -> Path:
-        """Write this actor as ONNX (inputs ``obs`` = proprio (N, 12), ``psto``; output ``actions``)
-        with the encoder configuration in its metadata."""
+        """Write this actor as ONNX (PSTO actor: inputs ``obs`` = proprio (N, 12) and ``psto``;
+        teacher: ``obs`` = global_state; output ``actions``) with its configuration in the metadata."""
         import dataclasses
 
         import onnx
@@ -271,7 +343,7 @@ class LearnedPolicy(Controller):
                 opset_version=18,
                 input_names=wrapper.input_names,
                 output_names=wrapper.output_names,
-                dynamic_axes={"obs": {0: "batch"}, "psto": {0: "batch"}, "actions": {0: "batch"}},
+                dynamic_axes={n: {0: "batch"} for n in (*wrapper.input_names, *wrapper.output_names)},
                 dynamo=False,
             )
         model = onnx.load(str(tmp))

@@ -5,10 +5,13 @@
     python -m psto_mj.train --resume runs/default                    # continue where it stopped
     python -m psto_mj.train --resume runs/default/model_150.pt --stage 4 --out runs/r14
                                                      # continue in curriculum stage 4 instead
+    python -m psto_mj.train --preset teacher --out runs/teacher     # privileged-state teacher (PPO)
+    python -m psto_mj.train --preset student --teacher runs/teacher/latest.pt --out runs/student
+                                                     # distil it into the PSTO actor (DAgger)
 
 A run directory holds ``config.json`` (the resolved configuration), ``progress.csv`` (one row
 per iteration), TensorBoard event files, checkpoints ``model_<iteration>.pt`` and
-``latest.pt`` (written atomically: a killed run loses at most one save interval),
+``latest.pt`` (written atomically after every iteration: a killed run loses at most one),
 ``policy.onnx`` (the final actor, with the encoder configuration in its metadata) and
 ``learning_curve.png``.
 
@@ -61,7 +64,7 @@ def __getattr__(name: str) -> Any:
 def main(argv: list[str] | None = None) -> int:
     passive_openmp()  # first: the imports below load torch, and OpenMP with it
     from psto_mj.policies.learned import PolicyLoadError
-    from psto_mj.training.checkpoints import load_checkpoint, resume_config
+    from psto_mj.training.checkpoints import load_checkpoint, read_teacher, resume_config
     from psto_mj.training.config import PRESETS, make_config, parse_settings
     from psto_mj.training.runner import train
 
@@ -77,7 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--num-envs", type=int, default=None, help="agent rows (worlds x pursuers), multiple of 12"
     )
-    parser.add_argument("--iterations", type=int, default=None, help="total PPO iterations")
+    parser.add_argument("--iterations", type=int, default=None, help="total iterations")
+    parser.add_argument(
+        "--teacher",
+        default=None,
+        metavar="PATH",
+        help="the teacher policy of a distillation run (--preset student)",
+    )
     parser.add_argument("--workers", type=int, default=None, help="simulation processes (0: in-process)")
     parser.add_argument(
         "--set",
@@ -103,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
             "num_envs": args.num_envs,
             "iterations": args.iterations,
             "workers": args.workers,
+            "teacher_checkpoint": args.teacher,
         }
         overrides = {**parse_settings(args.set), **{k: v for k, v in flags.items() if v is not None}}
         if args.resume:
@@ -112,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             cfg = make_config(args.preset or "default", **overrides)
             out = Path(args.out) if args.out else Path("runs") / cfg.preset
+        if cfg.algorithm == "distillation":
+            read_teacher(cfg.teacher_checkpoint)  # a missing or broken teacher fails here, not mid-run
     except (ValueError, PolicyLoadError) as err:
         fail(parser, str(err))
     if args.stage is not None and not 0 <= args.stage < len(cfg.stages):

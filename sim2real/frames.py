@@ -49,6 +49,7 @@ from psto_mj.geometry import quat_to_mat
 from psto_mj.sim2real.logio import CloudFrame, FlightLog, LogFormatError, LogWarning, Odometry
 from psto_mj.sim2real.schema import cloud_topic, odom_topic
 from psto_mj.tasks.lidar import LIDAR_OFFSET
+from psto_mj.validation import check_positive, check_real, check_vector
 
 __all__ = ["Deliveries", "Frame", "FrameConfig", "FrameStream", "MissingTeammateWarning", "align"]
 
@@ -71,16 +72,11 @@ class FrameConfig:
     """Stamps this close to a frame time count as at that frame, s."""
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.rate_hz) and 0.1 <= self.rate_hz <= 1000.0):
-            raise ValueError(f"FrameConfig.rate_hz must be in [0.1, 1000], got {self.rate_hz!r}")
-        if len(self.lidar_offset) != 3 or not np.isfinite(self.lidar_offset).all():
-            raise ValueError(
-                f"FrameConfig.lidar_offset must be three finite numbers, got {self.lidar_offset!r}"
-            )
-        if not self.evader_range > 0:
-            raise ValueError(f"FrameConfig.evader_range must be > 0, got {self.evader_range!r}")
-        if not 0 <= self.tolerance < 0.5 / self.rate_hz:
-            raise ValueError(f"FrameConfig.tolerance must be in [0, half a period), got {self.tolerance!r}")
+        o = "FrameConfig"
+        check_real(o, "rate_hz", self.rate_hz, 0.1, 1000.0)
+        check_vector(o, "lidar_offset", self.lidar_offset, 3)
+        check_positive(o, ("evader_range", self.evader_range))
+        check_real(o, "tolerance", self.tolerance, 0.0, 0.5 / self.rate_hz, hi_open=True)
 
 
 class Deliveries(NamedTuple):

@@ -53,10 +53,22 @@ def outcome_code(pos, n, qpos, qvel, warnings, warnings0, collided, capture_radi
     return 0
 
 
-GLOBAL_STATE_DIM = 4 + 4 + 4 + 5 * (MAX_PURSUERS - 1) + 3 * MAX_OBSTACLES + 5
+_TEAM0 = 12
+_OBST0 = _TEAM0 + 5 * (MAX_PURSUERS - 1)
+_SCAL0 = _OBST0 + 3 * MAX_OBSTACLES
+GLOBAL_STATE_DIM = _SCAL0 + 5
 """Per-agent privileged state: index one-hot, own pos/vel, evader rel pos/vel, teammates
 (rel pos/vel + mask), obstacles (rel pos + mask), and scalars (wall distance, team size,
 time, capture radius, evader speed). Lengths in arena radii, speeds in m/s."""
+GLOBAL_STATE_SLICES = {
+    "index": slice(0, 4),
+    "own": slice(4, 8),
+    "evader": slice(8, _TEAM0),
+    "teammates": slice(_TEAM0, _OBST0),
+    "obstacles": slice(_OBST0, _SCAL0),
+    "scalars": slice(_SCAL0, GLOBAL_STATE_DIM),
+}
+"""Where each part of a ``global_state`` row lies (teammates: 5 per slot, obstacles: 3)."""
 
 
 @numba.njit(cache=True)
@@ -72,7 +84,7 @@ def global_state_rows(pos, vel, obstacles, scale, scalars, out) -> None:
         row[4], row[5], row[6], row[7] = px / scale, py / scale, vel[i, 0], vel[i, 1]
         row[8], row[9] = (pos[n, 0] - px) / scale, (pos[n, 1] - py) / scale
         row[10], row[11] = vel[n, 0], vel[n, 1]
-        k = 12
+        k = _TEAM0
         for j in range(n):
             if j != i:
                 row[k : k + 5] = (
@@ -83,11 +95,11 @@ def global_state_rows(pos, vel, obstacles, scale, scalars, out) -> None:
                     1.0,
                 )
                 k += 5
-        k = 12 + 5 * (MAX_PURSUERS - 1)
+        k = _OBST0
         for o in range(obstacles.shape[0]):
             row[k : k + 3] = ((obstacles[o, 0] - px) / scale, (obstacles[o, 1] - py) / scale, 1.0)
             k += 3
-        k = 12 + 5 * (MAX_PURSUERS - 1) + 3 * MAX_OBSTACLES
+        k = _SCAL0
         row[k] = (scale - math.sqrt(px * px + py * py)) / scale
         row[k + 1] = n / MAX_PURSUERS
         row[k + 2] = scalars[0]

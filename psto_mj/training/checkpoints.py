@@ -27,13 +27,13 @@ from psto_mj.training.curriculum import Curriculum
 
 TRAINING_KEYS = (
     *ACTOR_KEYS,
-    "critic_state_dict",
     "optimizer_state_dict",
     "iteration",
     "curriculum",
     "train_config",
 )
-"""What resuming reads from a checkpoint (all of them, in checkpoints of every version)."""
+"""What resuming reads from a checkpoint (all of them, in checkpoints of every version; PPO's
+also hold ``critic_state_dict``, distillation's ``student_state_dict`` and ``teacher_state_dict``)."""
 
 
 def load_checkpoint(path: str | Path) -> tuple[dict[str, Any], Path]:
@@ -56,14 +56,43 @@ def resume_config(data: dict[str, Any], **overrides: Any) -> TrainConfig:
 
 
 def load_into(alg: Any, data: dict[str, Any]) -> None:
-    """Load the checkpoint's networks and optimiser into rsl-rl's PPO ``alg``."""
+    """Load a checkpoint's networks and optimiser into rsl-rl's ``alg`` (PPO or distillation).
+
+    A distillation run resumes its student, teacher and optimiser from its own checkpoint; given
+    any other policy file, rsl-rl's distillation loads that file's actor as the teacher.
+    """
+    own = "student_state_dict" in data
+    load_cfg = {"student": True, "teacher": True, "optimizer": True, "iteration": True} if own else None
     try:
-        alg.load(data, None, strict=True)
+        alg.load(data, load_cfg, strict=True)
     except (RuntimeError, KeyError, ValueError) as err:
         raise PolicyLoadError(
             f"the checkpoint does not fit this configuration's networks (another architecture?): "
             f"{str(err).splitlines()[0]}"
         ) from err
+
+
+def read_teacher(path: str | Path) -> dict[str, Any]:
+    """The policy file a distillation run learns from (a training checkpoint or a slim policy)."""
+    path = Path(path)
+    if not path.is_file():
+        raise PolicyLoadError(f"teacher checkpoint {path} does not exist")
+    data = read_checkpoint(path, ACTOR_KEYS, "policy file")
+    # A distillation checkpoint's actor is its student; the teacher is what it learned from.
+    return {
+        "actor_state_dict": data["actor_state_dict"],
+        "actor_cfg": data["actor_cfg"],
+        **{k: data[k] for k in ("iteration", "samples", "max_speed") if k in data},
+    }
+
+
+def teacher_provenance(path: str | Path, teacher: dict[str, Any]) -> dict[str, Any]:
+    """What a student records of its teacher: the file, its architecture and its training."""
+    return {
+        "path": str(path),
+        "actor_cfg": teacher["actor_cfg"],
+        **{k: teacher[k] for k in ("iteration", "samples") if k in teacher},
+    }
 
 
 def make_payload(
@@ -75,13 +104,19 @@ def make_payload(
     curriculum: Curriculum,
     cfg: TrainConfig,
     task: TaskConfig,
+    teacher: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """A checkpoint: rsl-rl's ``alg.save()`` state plus the run's bookkeeping.
 
-    ``iteration`` counts the PPO iterations completed (the next one to run); ``iter`` repeats it
-    under rsl-rl's own name.
+    ``iteration`` counts the iterations completed (the next one to run); ``iter`` repeats it
+    under rsl-rl's own name. A distillation checkpoint's ``actor_state_dict`` is its student (so
+    it loads as a policy like any other), and ``teacher`` records where the teacher came from.
     """
     payload = dict(alg_state)
+    if "student_state_dict" in payload:
+        payload["actor_state_dict"] = payload["student_state_dict"]
+    if teacher is not None:
+        payload["teacher"] = teacher
     payload.update(
         format=CHECKPOINT_FORMAT,
         iter=iteration,

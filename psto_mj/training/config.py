@@ -14,14 +14,22 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from psto_mj.cli import parse_assignments
-from psto_mj.policies.learned import DEFAULT_ACTOR_CFG, beta_distribution_cfg
+from psto_mj.policies.learned import (
+    DEFAULT_ACTOR_CFG,
+    DEFAULT_TEACHER_CFG,
+    actor_kind,
+    actor_obs_groups,
+    rsl_actor_cfg,
+)
 from psto_mj.tasks.config import TaskConfig, apply_overrides
 from psto_mj.training.curriculum import DEFAULT_STAGES, Curriculum, Stage
 from psto_mj.validation import check_bool, check_choice, check_int, fail
 
 SCHEDULES = ("adaptive", "fixed")
+ALGORITHMS = ("ppo", "distillation")
 PPO_CLASS = "psto_mj.training.runner:PursuitPPO"
 """rsl-rl builds the algorithm from this ``module:class`` path."""
+DISTILLATION_CLASS = "psto_mj.training.runner:PursuitDistillation"
 
 
 @dataclass(frozen=True)
@@ -29,6 +37,13 @@ class TrainConfig:
     """Everything a training run depends on (saved as config.json and in every checkpoint)."""
 
     preset: str = "default"
+    algorithm: str = "ppo"
+    """``ppo`` (reinforcement learning of ``actor``) or ``distillation`` (DAgger: ``actor`` is the
+    student, it acts, and the frozen ``teacher_checkpoint``'s actor labels every visited state)."""
+    teacher_checkpoint: str = ""
+    """The teacher of a distillation run: a checkpoint or slim policy file."""
+    gradient_length: int = 16
+    """Distillation: rollout steps whose behaviour losses are summed per gradient step."""
     num_envs: int = 48
     """rsl-rl environments = agent rows (worlds x pursuers); a multiple of 12 for teams of 2, 3, 4."""
     workers: int = 2
@@ -72,6 +87,9 @@ class TrainConfig:
     bc_epochs: int = 8
     bc_stages: int = 5
     """The demonstrations cycle through the first ``bc_stages`` curriculum stages."""
+    bc_task: dict | None = None
+    """TaskConfig overrides of the demonstration worlds (None: ``task``'s). The teacher trains
+    without LiDAR but clones a heuristic that needs it to see obstacles."""
 
     def __post_init__(self) -> None:
         owner = "TrainConfig"
@@ -81,13 +99,20 @@ class TrainConfig:
         check_bool(owner, "clipped_value_loss", self.clipped_value_loss)
         check_bool(owner, "mixed_precision", self.mixed_precision)
         check_choice(owner, "schedule", self.schedule, SCHEDULES)
+        check_choice(owner, "algorithm", self.algorithm, ALGORITHMS)
+        check_int(owner, "gradient_length", self.gradient_length, lo=1)
+        if self.algorithm == "distillation" and not self.teacher_checkpoint:
+            fail(owner, "teacher_checkpoint", "a policy file for distillation (--teacher PATH)", "")
         if (self.num_envs * self.steps_per_env) % self.mini_batches:
             rollout = self.num_envs * self.steps_per_env
             fail(
                 owner, "mini_batches", f"a divisor of num_envs x steps_per_env ({rollout})", self.mini_batches
             )
+        actor_kind(self.actor)  # validates the actor's kind
         self.curriculum()  # validates the stages
         apply_overrides(TaskConfig(), self.task)  # validates the task overrides
+        if self.bc_task is not None:
+            apply_overrides(TaskConfig(), self.bc_task)
 
     def curriculum(self) -> Curriculum:
         stages = tuple(
@@ -96,16 +121,42 @@ class TrainConfig:
         )
         return Curriculum(stages, self.advance_at, self.window, self.min_episodes)
 
-    def rsl_rl_cfg(self, max_speed: float) -> dict[str, Any]:
-        """The runner configuration rsl-rl 6.x reads."""
-        return {
+    def rsl_rl_cfg(self, max_speed: float, teacher_actor: dict[str, Any] | None = None) -> dict[str, Any]:
+        """The runner configuration rsl-rl 6.x reads (``teacher_actor``: the teacher's
+        ``actor_cfg``, for distillation)."""
+        common = {
             "num_steps_per_env": self.steps_per_env,
             # rsl-rl asks PursuitRunner to save after every iteration (latest.pt); PursuitRunner keeps
             # model_<N>.pt every TrainConfig.save_interval iterations.
             "save_interval": 1,
-            "obs_groups": {"actor": ["psto", "proprio"], "critic": ["critic"]},
             "check_for_nan": True,
             "logger": "tensorboard",
+        }
+        if self.algorithm == "distillation":
+            if teacher_actor is None:
+                raise ValueError("a distillation run needs the teacher's actor configuration")
+            return {
+                **common,
+                "obs_groups": {
+                    "student": actor_obs_groups(self.actor),
+                    "teacher": actor_obs_groups(teacher_actor),
+                },
+                "algorithm": {
+                    "class_name": DISTILLATION_CLASS,
+                    "learner_threads": self.learner_threads,
+                    "num_learning_epochs": self.epochs,
+                    "gradient_length": self.gradient_length,
+                    "learning_rate": self.learning_rate,
+                    "max_grad_norm": self.max_grad_norm,
+                    "loss_type": "mse",
+                    "use_mixed_precision": self.mixed_precision,
+                },
+                "student": rsl_actor_cfg(self.actor, max_speed),
+                "teacher": rsl_actor_cfg(teacher_actor, max_speed),
+            }
+        return {
+            **common,
+            "obs_groups": {"actor": actor_obs_groups(self.actor), "critic": ["critic"]},
             "algorithm": {
                 "class_name": PPO_CLASS,
                 "learner_threads": self.learner_threads,
@@ -123,11 +174,7 @@ class TrainConfig:
                 "use_clipped_value_loss": self.clipped_value_loss,
                 "use_mixed_precision": self.mixed_precision,
             },
-            "actor": {
-                "class_name": "psto_mj.policies.actor:PSTOActor",
-                **self.actor,
-                "distribution_cfg": beta_distribution_cfg(max_speed),
-            },
+            "actor": rsl_actor_cfg(self.actor, max_speed),
             "critic": {
                 "class_name": "MLPModel",
                 "hidden_dims": list(self.critic_hidden),
@@ -154,6 +201,31 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     # Learns on a laptop CPU in hours (see README for its curve).
     "default": {},
+    # The privileged-state teacher: an entity-set MLP on global_state in worlds without LiDAR or
+    # PSTO (4-5x cheaper to simulate), through the whole curriculum (2.0 m/s, teams 2 -> 3 -> 4).
+    "teacher": {
+        "num_envs": 96,
+        "iterations": 3000,
+        "epochs": 5,
+        "entropy_coef": 0.005,
+        # The adaptive rate climbs to 3e-3 within 20 iterations and undoes the warm start (measured).
+        "schedule": "fixed",
+        "learning_rate": 3e-4,
+        "actor": DEFAULT_TEACHER_CFG,
+        "task": {"perception": False, "randomization": {"enabled": True}},
+        "bc_task": {"perception": True, "randomization": {"enabled": True}},
+        "window": 300,
+        "min_episodes": 300,
+    },
+    # The PSTO student distilled from a teacher (--teacher PATH) with DAgger in the full simulation
+    # (LiDAR, link, PSTO, domain randomisation), through the same curriculum.
+    "student": {
+        "algorithm": "distillation",
+        "iterations": 1000,
+        "epochs": 2,
+        "learning_rate": 5e-4,
+        "bc_episodes": 0,
+    },
     # The paper's scale (1024 environments on a GPU in OmniDrones); use with many workers / torchrun.
     "paper": {
         "num_envs": 1032,
@@ -166,7 +238,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
 }
 
-BEFORE_OPTION: dict[str, Any] = {"schedule": "adaptive", "clipped_value_loss": True}
+BEFORE_OPTION: dict[str, Any] = {"schedule": "adaptive", "clipped_value_loss": True, "algorithm": "ppo"}
 """How training behaved before each of these TrainConfig fields existed."""
 TUPLE_FIELDS = ("critic_hidden", "stages")
 """TrainConfig fields that are tuples (JSON, in config.json, checkpoints and --set, has lists)."""

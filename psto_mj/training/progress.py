@@ -25,6 +25,7 @@ PROGRESS_FIELDS = [
     "value_loss",
     "entropy",
     "learning_rate",
+    "behavior_loss",
 ]
 
 
@@ -94,6 +95,8 @@ def progress_row(
         "value_loss": loss.get("value", float("nan")),
         # rsl-rl 6 reports the entropy *loss* (-entropy); the column keeps the entropy itself.
         "entropy": -loss.get("entropy", float("nan")),
+        # Distillation: mean squared student-teacher action error of the update (m/s)^2.
+        "behavior_loss": loss.get("behavior", float("nan")),
         "learning_rate": learning_rate,
     }
 

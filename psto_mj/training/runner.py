@@ -25,20 +25,20 @@ from typing import Any
 
 import numpy as np
 import torch
-from rsl_rl.algorithms import PPO
-from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.algorithms import PPO, Distillation
+from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
 from psto_mj.policies.compat import library_mismatch, raised_in
 from psto_mj.policies.learned import LearnedPolicy, save_checkpoint
 from psto_mj.tasks.config import TaskConfig, apply_overrides, config_to_dict
-from psto_mj.training.checkpoints import load_into, make_payload
+from psto_mj.training.checkpoints import load_into, make_payload, read_teacher, teacher_provenance
 from psto_mj.training.config import TrainConfig
 from psto_mj.training.progress import ProgressLog, plot_learning_curve, progress_row
 from psto_mj.training.threads import passive_openmp
 
 
-class PursuitPPO(PPO):
-    """rsl-rl's PPO with the thread policy of a shared 2-core machine.
+class _LearnerThreads:
+    """The thread policy of a shared 2-core machine, for rsl-rl algorithms (a mixin).
 
     The rollout runs on one torch thread: batch inference of a few dozen rows is fastest there,
     and OpenMP threads that spin while the simulation workers hold the cores cost 100x (measured).
@@ -58,6 +58,14 @@ class PursuitPPO(PPO):
         finally:
             torch.set_num_threads(1)
             self.update_seconds = time.perf_counter() - t0
+
+
+class PursuitPPO(_LearnerThreads, PPO):
+    """rsl-rl's PPO with the thread policy of :class:`_LearnerThreads`."""
+
+
+class PursuitDistillation(_LearnerThreads, Distillation):
+    """rsl-rl's DAgger distillation with the thread policy of :class:`_LearnerThreads`."""
 
 
 class PursuitRunner(OnPolicyRunner):
@@ -106,6 +114,11 @@ class PursuitRunner(OnPolicyRunner):
         # rsl-rl prints a report per iteration; TensorBoard and progress.csv hold the same numbers.
         with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):
             super().learn(num_learning_iterations, init_at_random_ep_len)
+
+
+class PursuitDistillationRunner(PursuitRunner, DistillationRunner):
+    """rsl-rl's ``DistillationRunner`` (it refuses to learn before a teacher is loaded) with
+    :class:`PursuitRunner`'s checkpoints."""
 
 
 class TrainingRun:
@@ -157,11 +170,15 @@ class TrainingRun:
             max_episode_steps=self.task.episode_steps,
         )
         log_dir = str(out) if (out is not None and rank == 0) else None
+        teacher = read_teacher(cfg.teacher_checkpoint) if cfg.algorithm == "distillation" else None
+        self.teacher_info = None if teacher is None else teacher_provenance(cfg.teacher_checkpoint, teacher)
+        runner_class = PursuitDistillationRunner if teacher is not None else PursuitRunner
+        rsl_cfg = cfg.rsl_rl_cfg(self.task.pursuer_max_speed, teacher and teacher["actor_cfg"])
         try:
             with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):  # rsl-rl prints the models
-                self.runner = PursuitRunner(
+                self.runner = runner_class(
                     self.env,
-                    cfg.rsl_rl_cfg(self.task.pursuer_max_speed),
+                    rsl_cfg,
                     log_dir,
                     device,
                     self.checkpoint,
@@ -187,6 +204,8 @@ class TrainingRun:
             self.runner.current_learning_iteration = done - 1 if done > 0 else None
             self.samples = int(resume.get("samples", 0))
             self.wall = float(resume.get("wall_time", 0.0))
+        elif teacher is not None:
+            load_into(self.runner.alg, teacher)  # an actor's weights: rsl-rl loads them as the teacher
         elif cfg.bc_episodes > 0 and cfg.bc_controller:
             self.warm_start()
 
@@ -206,7 +225,7 @@ class TrainingRun:
             cfg.bc_controller,
             stages,
             cfg.bc_episodes,
-            cfg.task,
+            cfg.task if cfg.bc_task is None else cfg.bc_task,
             cfg.workers,
             cfg.seed,
             cfg.gamma,
@@ -234,6 +253,7 @@ class TrainingRun:
             curriculum=self.curriculum,
             cfg=self.cfg,
             task=self.task,
+            teacher=self.teacher_info,
         )
 
     def learn(self, iterations: int) -> None:

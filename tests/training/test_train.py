@@ -165,7 +165,7 @@ def test_bad_inputs_get_clear_errors(tmp_path):
     from psto_mj.policies.learned import shipped_policy_path
 
     with pytest.raises(
-        PolicyLoadError, match="not a psto_mj training checkpoint: it lacks critic_state_dict"
+        PolicyLoadError, match="not a psto_mj training checkpoint: it lacks optimizer_state_dict"
     ):
         load_checkpoint(shipped_policy_path())
 
@@ -270,3 +270,16 @@ def test_slim_policy_file_round_trips(tmp_path):
     proprio = rng.normal(size=(3, 12)).astype(np.float32)
     np.testing.assert_array_equal(policy.act_arrays(psto, proprio), again.act_arrays(psto, proprio))
     assert path.stat().st_size < 2e6
+
+
+def test_teacher_preset_trains_the_entity_set_actor_on_global_state_without_perception():
+    cfg = make_config("teacher")
+    rsl = cfg.rsl_rl_cfg(0.8)
+    assert rsl["obs_groups"]["actor"] == ["critic"]
+    assert rsl["actor"]["class_name"] == "MLPModel"
+    assert rsl["actor"]["network_cfg"]["class_name"] == "psto_mj.policies.teacher:EntitySetNetwork"
+    assert cfg.task["perception"] is False and cfg.bc_task["perception"] is True
+    with pytest.raises(ValueError, match="unknown actor kind 'mlp'"):
+        make_config("teacher", actor={"kind": "mlp"})
+    with pytest.raises(ValueError, match="unknown TaskConfig option 'lidarr'"):
+        make_config("teacher", bc_task={"lidarr": {}})

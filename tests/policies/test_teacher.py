@@ -1,0 +1,82 @@
+"""The privileged-state teacher: permutation invariance, one network for every team size, ONNX."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from psto_mj.policies.learned import DEFAULT_TEACHER_CFG, LearnedPolicy
+from psto_mj.tasks import make_env
+from psto_mj.tasks.kernels import GLOBAL_STATE_DIM, GLOBAL_STATE_SLICES
+
+TEAM, OBST = GLOBAL_STATE_SLICES["teammates"], GLOBAL_STATE_SLICES["obstacles"]
+
+
+def teacher(seed: int = 0) -> LearnedPolicy:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        policy = LearnedPolicy.untrained(seed, actor_cfg=DEFAULT_TEACHER_CFG)
+    # Non-trivial weights everywhere, so that invariance is not an accident of a zero head.
+    gen = torch.Generator().manual_seed(seed)
+    for p in policy.actor.parameters():
+        p.data.normal_(0.0, 0.3, generator=gen)
+    return policy
+
+
+def global_state(pursuers: int, obstacles: int, steps: int = 5) -> np.ndarray:
+    env = make_env(pursuers, obstacles, 1.0, seed=4, perception=False)
+    ts = env.reset()
+    for _ in range(steps):
+        ts = env.step(np.full((pursuers, 2), 0.4))
+    return np.asarray(ts.observation["global_state"], np.float32)
+
+
+def permute_slots(
+    x: np.ndarray, part: slice, width: int, filled: int, rng: np.random.Generator
+) -> np.ndarray:
+    out = x.copy()
+    slots = out[:, part].reshape(len(out), -1, width)
+    slots[:, :filled] = slots[:, rng.permutation(filled)]
+    out[:, part] = slots.reshape(len(out), -1)
+    return out
+
+
+def test_shuffling_teammates_or_obstacles_leaves_the_action_unchanged():
+    policy, rng = teacher(), np.random.default_rng(0)
+    x = global_state(4, 7)
+    base = policy.act_state(x)
+    for _ in range(5):
+        np.testing.assert_allclose(policy.act_state(permute_slots(x, TEAM, 5, 3, rng)), base, atol=1e-5)
+        np.testing.assert_allclose(policy.act_state(permute_slots(x, OBST, 3, 7, rng)), base, atol=1e-5)
+    # ... while the teammates and obstacles do matter: moving one changes the action.
+    moved = x.copy()
+    moved[:, TEAM.start] += 0.3
+    assert np.abs(policy.act_state(moved) - base).max() > 1e-3
+    moved = x.copy()
+    moved[:, OBST.start] += 0.3
+    assert np.abs(policy.act_state(moved) - base).max() > 1e-3
+
+
+@pytest.mark.parametrize("pursuers", [1, 2, 3, 4])
+def test_one_network_serves_every_team_size_within_the_speed_limit(pursuers):
+    policy = teacher(1)
+    x = global_state(pursuers, 3, steps=1)
+    assert x.shape == (pursuers, GLOBAL_STATE_DIM)
+    action = policy.act({"global_state": x})
+    assert action.shape == (pursuers, 2) and np.isfinite(action).all()
+    assert np.abs(action).max() <= policy.max_speed + 1e-6
+
+
+def test_teacher_onnx_equals_torch_and_round_trips_its_kind(tmp_path):
+    policy = teacher(2)
+    x = np.concatenate([global_state(3, 5), global_state(2, 0)])
+    onnx_policy = LearnedPolicy(policy.export_onnx(tmp_path / "teacher.onnx"))
+    assert onnx_policy.kind == "teacher"
+    np.testing.assert_allclose(onnx_policy.act_state(x), policy.act_state(x), atol=1e-5)
+    slim = LearnedPolicy(policy.save(tmp_path / "teacher.pt"))
+    np.testing.assert_array_equal(slim.act_state(x), policy.act_state(x))
+    with pytest.raises(ValueError, match="acts on global_state"):
+        policy.act_arrays(np.zeros((1, 2, 6, 120)), np.zeros((1, 12)))

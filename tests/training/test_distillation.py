@@ -1,0 +1,83 @@
+"""DAgger distillation of a teacher into the PSTO student: the error falls, the run resumes."""
+
+from __future__ import annotations
+
+import csv
+import warnings
+
+import numpy as np
+import torch
+
+from psto_mj.policies.learned import DEFAULT_TEACHER_CFG, LearnedPolicy
+from psto_mj.tasks import make_env
+from psto_mj.training.checkpoints import load_checkpoint, resume_config
+from psto_mj.training.config import make_config
+from psto_mj.training.runner import train
+
+
+def random_teacher(path):
+    """A teacher with non-trivial random weights: a fixed mapping the student must learn."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        policy = LearnedPolicy.untrained(7, actor_cfg=DEFAULT_TEACHER_CFG)
+    gen = torch.Generator().manual_seed(7)
+    for p in policy.actor.parameters():
+        p.data.normal_(0.0, 0.2, generator=gen)
+    return policy.save(path)
+
+
+def held_out_error(student: LearnedPolicy, teacher: LearnedPolicy) -> float:
+    """Mean squared action difference on states of episodes the run never saw (seed 99)."""
+    env = make_env(2, 3, 1.0, seed=99, episode_steps=40)
+    errors = []
+    ts = env.reset()
+    for _ in range(30):
+        obs = ts.observation
+        a_teacher = teacher.act(obs)
+        errors.append(((student.act(obs) - a_teacher) ** 2).mean())
+        ts = env.step(a_teacher)
+        if ts.last():
+            ts = env.reset()
+    return float(np.mean(errors))
+
+
+def test_distillation_reduces_the_student_teacher_error_on_held_out_states_and_resumes(tmp_path):
+    teacher_path = random_teacher(tmp_path / "teacher.pt")
+    teacher = LearnedPolicy(teacher_path)
+    cfg = make_config(
+        "student",
+        teacher_checkpoint=str(teacher_path),
+        num_envs=12,
+        workers=0,
+        iterations=6,
+        steps_per_env=32,
+        learning_rate=1e-3,
+        task={"episode_steps": 40, "randomization": {"enabled": True}},
+    )
+    out = tmp_path / "student"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        before = held_out_error(LearnedPolicy.untrained(cfg.seed), teacher)
+    train(cfg, out, quiet=True)
+    after = held_out_error(LearnedPolicy(out / "latest.pt"), teacher)
+    assert after < 0.5 * before, (before, after)
+
+    ckpt, _ = load_checkpoint(out)
+    assert ckpt["teacher"]["path"] == str(teacher_path)
+    assert ckpt["teacher"]["actor_cfg"]["kind"] == "teacher"
+    assert "student_state_dict" in ckpt and ckpt["iteration"] == 6
+    # Resume for two more iterations: the teacher comes back from the checkpoint itself.
+    resumed_cfg = resume_config(ckpt, iterations=8)
+    train(resumed_cfg, out, ckpt, quiet=True)
+    again, _ = load_checkpoint(out)
+    assert again["iteration"] == 8
+    for key, value in ckpt["teacher_state_dict"].items():
+        torch.testing.assert_close(again["teacher_state_dict"][key], value)  # frozen
+    with open(out / "progress.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["iteration"]) for r in rows] == list(range(8))
+    losses = [float(r["behavior_loss"]) for r in rows]
+    assert np.isfinite(losses).all() and losses[-1] < losses[0]
+    # The student is a PSTO policy: it loads and exports like the shipped one.
+    student = LearnedPolicy(out / "policy.onnx")
+    assert student.kind == "psto"
