@@ -105,3 +105,24 @@ def global_state_rows(pos, vel, obstacles, scale, scalars, out) -> None:
         row[k + 2] = scalars[0]
         row[k + 3] = scalars[1] / scale
         row[k + 4] = scalars[2]
+
+
+@numba.njit(cache=True)
+def planar_clearance(pos, obstacles, half_size, arena_radius, out) -> None:
+    """``out[i]``: pursuer i's planar distance to the nearest obstacle surface or the wall.
+
+    What the LiDAR's nearest return measures, without rays: the reward's safety term reads it
+    when perception is off. ``pos`` (N, >=2), ``obstacles`` (K, 2) box centres, boxes of half side
+    ``half_size``; negative inside a box.
+    """
+    for i in range(out.shape[0]):
+        x, y = pos[i, 0], pos[i, 1]
+        best = arena_radius - math.sqrt(x * x + y * y)
+        for k in range(obstacles.shape[0]):
+            dx = abs(x - obstacles[k, 0]) - half_size
+            dy = abs(y - obstacles[k, 1]) - half_size
+            outside = math.sqrt(max(dx, 0.0) ** 2 + max(dy, 0.0) ** 2)
+            d = outside + min(max(dx, dy), 0.0)
+            if d < best:
+                best = d
+        out[i] = best

@@ -17,6 +17,7 @@ from psto_mj.comms import SharedStateEstimator
 from psto_mj.geometry import quat_to_mat
 from psto_mj.perception.pipeline import IntentEncoder, proprio_vector
 from psto_mj.tasks.config import TaskConfig
+from psto_mj.tasks.kernels import planar_clearance
 from psto_mj.tasks.lidar import Lidar, lidar_origins, sensor_origin
 from psto_mj.tasks.state import DroneStates, Percept
 
@@ -64,7 +65,7 @@ class Perception:
         self._t = t
         pos, quat, vel = state.pos, state.quat, state.vel
         if not cfg.perception:
-            return self._ground_truth(pos, vel)
+            return self._ground_truth(pos, vel, obstacles)
 
         if cfg.lidar.enabled:
             clouds, min_range = self.lidar.scan(model, data, rng)
@@ -99,20 +100,24 @@ class Perception:
             evader_prediction=evader_world,
         )
 
-    def _ground_truth(self, pos: np.ndarray, vel: np.ndarray) -> Percept:
-        """Perception switched off: exact states, empty clouds, a zero PSTO."""
-        n, p = self.n, self.config.psto
+    def _ground_truth(self, pos: np.ndarray, vel: np.ndarray, obstacles: np.ndarray) -> Percept:
+        """Perception switched off: exact states, empty clouds, a zero PSTO, and as the nearest
+        range the planar clearance to obstacles and wall (so the reward's safety term still acts)."""
+        n, p, arena = self.n, self.config.psto, self.config.arena
         # Filled in place rather than stacked: this path is the physics benchmark's, where every
-        # microsecond of Python shows (BENCHMARKS.md).
+        # microsecond of Python shows (the environment benchmark).
         team = np.empty((n, n, 6), np.float32)
         team[:, :, :3] = pos[:n]
         team[:, :, 3:] = vel[:n]
         evader = np.ones((n, 7), np.float32)
         evader[:, :3] = pos[n]
         evader[:, 3:6] = vel[n]
+        clearance = np.empty(n)
+        boxes = np.ascontiguousarray(obstacles, dtype=np.float64).reshape(-1, 2)
+        planar_clearance(pos, boxes, arena.obstacle_size / 2, arena.radius, clearance)
         return Percept(
             psto=np.zeros((n, 2, p.rows, p.cols), np.float32),
-            min_range=np.full(n, np.inf),
+            min_range=clearance,
             teammate_est=team,
             evader_est=evader,
             evader_observed=np.ones(n, dtype=bool),

@@ -106,3 +106,21 @@ def test_lossy_link_estimates_stay_close_to_the_truth():
                     errors.append(np.linalg.norm(est[i, j, :3] - s.pos[j]))
     assert len(errors) > 150
     assert np.sqrt(np.mean(np.square(errors))) < 0.15
+
+
+def test_without_perception_the_nearest_range_is_the_planar_clearance():
+    """The reward's safety term reads min_range; with perception off it is the exact clearance."""
+    from psto_mj.tasks.arena import box_clearance
+
+    env = make_env(3, 6, 1.0, seed=2, perception=False)
+    env.reset()
+    for _ in range(3):
+        env.step(np.full((3, 2), 0.5))
+    task = env.task
+    pos = task.state.pos[:3, :2]
+    half, radius = task.config.arena.obstacle_size / 2, task.config.arena.radius
+    expected = np.minimum(
+        radius - np.linalg.norm(pos, axis=1), box_clearance(pos, task.obstacles, half).min(axis=1)
+    )
+    np.testing.assert_allclose(task.perception.min_range, expected, atol=1e-9)
+    assert np.isfinite(task.perception.min_range).all() and task.reward_terms["safety"] <= 0.0
