@@ -212,7 +212,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         "schedule": "fixed",
         "learning_rate": 3e-4,
         "actor": DEFAULT_TEACHER_CFG,
-        "task": {"perception": False, "randomization": {"enabled": True}},
+        # A collision must cost more than the time penalty of a whole episode and the timeout
+        # (0.1 x 300 + 5 = 35): at -20, crashing early paid once the evader was too fast to catch,
+        # and in stage 6 (to 2.0 m/s) the collision rate rose to 30-60 % (measured).
+        "task": {"perception": False, "randomization": {"enabled": True}, "reward": {"collision": -40.0}},
         "bc_task": {"perception": True, "randomization": {"enabled": True}},
         "window": 300,
         "min_episodes": 300,

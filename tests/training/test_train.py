@@ -279,6 +279,11 @@ def test_teacher_preset_trains_the_entity_set_actor_on_global_state_without_perc
     assert rsl["actor"]["class_name"] == "MLPModel"
     assert rsl["actor"]["network_cfg"]["class_name"] == "psto_mj.policies.teacher:EntitySetNetwork"
     assert cfg.task["perception"] is False and cfg.bc_task["perception"] is True
+    # No crash may pay: a collision costs more than a whole episode of time penalty plus the timeout.
+    from psto_mj.tasks.config import TaskConfig, apply_overrides
+
+    task = apply_overrides(TaskConfig(), cfg.task)
+    assert task.reward.collision < -(task.reward.w_time * task.episode_steps - task.reward.timeout)
     with pytest.raises(ValueError, match="unknown actor kind 'mlp'"):
         make_config("teacher", actor={"kind": "mlp"})
     with pytest.raises(ValueError, match="unknown TaskConfig option 'lidarr'"):
