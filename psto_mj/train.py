@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    resume = None
+    resume = teacher = None
     try:
         flags = {
             "seed": args.seed,
@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg = make_config(args.preset or "default", **overrides)
             out = Path(args.out) if args.out else Path("runs") / cfg.preset
         if cfg.algorithm == "distillation":
-            read_teacher(cfg.teacher_checkpoint)  # a missing or broken teacher fails here, not mid-run
+            teacher = read_teacher(cfg.teacher_checkpoint)  # a missing or broken teacher fails here
     except (ValueError, PolicyLoadError) as err:
         fail(parser, str(err))
     if args.stage is not None and not 0 <= args.stage < len(cfg.stages):
@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
             parser,
             f"--stage must be in [0, {len(cfg.stages) - 1}] (the curriculum's stages), got {args.stage}",
         )
-    onnx_path = train(cfg, out, resume, quiet=args.quiet, stage=args.stage)
+    onnx_path = train(cfg, out, resume, quiet=args.quiet, stage=args.stage, teacher=teacher)
     print(f"{out}: checkpoint latest.pt, policy {onnx_path.name}, curve learning_curve.png")
     return 0
 

@@ -131,6 +131,8 @@ class TrainingRun:
         quiet: no progress bars.
         stage: continue (or start) in this curriculum stage with an empty success history,
             instead of the checkpoint's stage and history.
+        teacher: a distillation run's teacher as :func:`read_teacher` returned it (None: read
+            ``cfg.teacher_checkpoint`` here).
     """
 
     def __init__(
@@ -140,6 +142,7 @@ class TrainingRun:
         resume: dict[str, Any] | None = None,
         quiet: bool = False,
         stage: int | None = None,
+        teacher: dict[str, Any] | None = None,
     ) -> None:
         from psto_mj.training.vecenv import PursuitVecEnv
 
@@ -153,6 +156,8 @@ class TrainingRun:
         torch.manual_seed(cfg.seed + 1000 * rank)
         np.random.seed(cfg.seed + 1000 * rank)
 
+        if cfg.algorithm == "distillation" and teacher is None:
+            teacher = read_teacher(cfg.teacher_checkpoint)  # before the workers start: fails cleanly
         self.task = apply_overrides(TaskConfig(), cfg.task)
         self.curriculum = cfg.curriculum()
         if resume is not None:
@@ -170,10 +175,10 @@ class TrainingRun:
             max_episode_steps=self.task.episode_steps,
         )
         log_dir = str(out) if (out is not None and rank == 0) else None
-        teacher = read_teacher(cfg.teacher_checkpoint) if cfg.algorithm == "distillation" else None
         self.teacher_info = None if teacher is None else teacher_provenance(cfg.teacher_checkpoint, teacher)
         runner_class = PursuitDistillationRunner if teacher is not None else PursuitRunner
-        rsl_cfg = cfg.rsl_rl_cfg(self.task.pursuer_max_speed, teacher and teacher["actor_cfg"])
+        teacher_actor = None if teacher is None else teacher["actor_cfg"]
+        rsl_cfg = cfg.rsl_rl_cfg(self.task.pursuer_max_speed, teacher_actor)
         try:
             with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):  # rsl-rl prints the models
                 self.runner = runner_class(
@@ -321,10 +326,11 @@ def train(
     resume: dict[str, Any] | None = None,
     quiet: bool = False,
     stage: int | None = None,
+    teacher: dict[str, Any] | None = None,
 ) -> Path:
     """Run training into ``out`` (see :class:`TrainingRun`); returns the exported ONNX policy's path."""
     out.mkdir(parents=True, exist_ok=True)
-    run = TrainingRun(cfg, out, resume, quiet, stage)
+    run = TrainingRun(cfg, out, resume, quiet, stage, teacher)
     try:
         if run.rank == 0:
             (out / "config.json").write_text(
