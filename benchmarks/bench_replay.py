@@ -1,6 +1,10 @@
-"""Log replay speed: frames per second for 20,000-point clouds and 2 pursuers, against real time (10 Hz).
+"""Log replay speed: frames per second for 2 pursuers' clouds, against real time (10 Hz).
 
     python benchmarks/bench_replay.py [--points 20000] [--frames 100] [--odom-hz 100] [--cpu 0]
+        [--compression zstd|none]
+
+The issue-14 row: ``--points 130000 --compression none`` (a 128-beam scan, 130k points, as a rosbag2
+MCAP recorder writes it by default, uncompressed) and ``--compression zstd`` (chunk-compressed).
 
 Writes a synthetic flight log first (chunked zstd MCAP as the recorder writes it: per pursuer a
 Mid-360-like body-frame cloud per frame with x y z intensity tag line, odometry of both pursuers and
@@ -8,8 +12,9 @@ the evader at ``--odom-hz``), then times, in the same run:
 
 * ``index``: opening the log and building the frame index (odometry arrays, cloud stamps);
 * ``frames``: streaming the aligned frames alone (MCAP decompression + PointCloud2 decoding);
-* ``replay``: the whole ``replay_log`` (frames + Kalman fusion + injected wall + PSTO + policy),
-  with the policy the replay would use by default (shipped, else the untrained actor).
+* ``replay``: the whole ``replay_log`` (frames + Kalman fusion + injected wall + PSTO + policy), with the
+  policy the replay would use by default (shipped, else the untrained actor) and its default of one
+  torch thread; the log's opening and indexing are included (the real-time multiple is over the whole).
 
 Real time is the policy rate: 10 frames per second. The machine is shared, so the row also gives the
 replay's speed as a multiple of real time measured in the same run.
@@ -34,6 +39,7 @@ def _parse() -> argparse.Namespace:
     p.add_argument("--frames", type=int, default=100, help="policy frames (10 Hz) in the log")
     p.add_argument("--odom-hz", type=float, default=100.0, help="odometry rate of every drone")
     p.add_argument("--cpu", type=int, default=None, help="core to pin the process to")
+    p.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd", help="MCAP chunks")
     p.add_argument("--seed", type=int, default=0)
     return p.parse_args()
 
@@ -45,7 +51,7 @@ def write_log(path: Path, args: argparse.Namespace) -> None:
 
     rng = np.random.default_rng(args.seed)
     t0, odt = 1_700_000_000.0, 1.0 / args.odom_hz
-    with LogWriter(path) as w:
+    with LogWriter(path, compression=args.compression) as w:
         for k in range(int(round(args.frames * 0.1 * args.odom_hz)) + 1):
             t = k * odt
             for d in (0, 1, 2):
@@ -64,9 +70,7 @@ def main() -> None:
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     if args.cpu is not None:
         os.sched_setaffinity(0, {args.cpu})
-    import torch
 
-    torch.set_num_threads(1)  # one core, like the onboard budget
     from psto_mj.sim2real.frames import FrameStream
     from psto_mj.sim2real.logio import open_log
     from psto_mj.sim2real.replay import load_policy, replay_log
@@ -96,9 +100,10 @@ def main() -> None:
     assert len(result) == count
     fps = count / t_replay
     print(f"index {t_index:.2f} s, frames {count / t_frames:.1f} frames/s, replay {fps:.1f} frames/s")
-    header = ["points", "pursuers", "frames", "index (s)", "frames only (frames/s)", "replay (frames/s)"]
-    header += ["ms/frame", "x real time (10 Hz)"]
-    row = [str(args.points), "2", str(count), f"{t_index:.2f}", f"{count / t_frames:.1f}", f"{fps:.1f}"]
+    header = ["points", "chunks", "pursuers", "frames", "index (s)", "frames only (frames/s)"]
+    header += ["replay (frames/s)", "ms/frame", "x real time (10 Hz)"]
+    row = [str(args.points), args.compression, "2", str(count), f"{t_index:.2f}", f"{count / t_frames:.1f}"]
+    row += [f"{fps:.1f}"]
     row += [f"{1e3 * t_replay / count:.1f}", f"{fps / 10.0:.1f}"]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))

@@ -54,3 +54,27 @@ def unit(v: np.ndarray, eps: float = 1e-9) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64)
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     return np.where(n > eps, v / np.maximum(n, eps), 0.0)
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a * b`` of (..., 4) quaternions: rotating by ``b``, then by ``a``."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def rpy_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Quaternion (4,) of the ROS roll-pitch-yaw angles (rad): ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    axis = np.eye(3)
+    qx = np.concatenate([[np.cos(roll / 2)], np.sin(roll / 2) * axis[0]])
+    qy = np.concatenate([[np.cos(pitch / 2)], np.sin(pitch / 2) * axis[1]])
+    return quat_mul(yaw_quat(yaw), quat_mul(qy, qx))

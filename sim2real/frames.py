@@ -1,39 +1,54 @@
-"""Time alignment of a flight log into policy-rate frames (docs/log_schema.md).
+"""Time alignment of flight logs into policy-rate frames (docs/log_schema.md).
 
-:func:`align` turns a :class:`~psto_mj.sim2real.logio.FlightLog` into a :class:`FrameStream`: one
-:class:`Frame` per policy step at ``rate_hz`` (10 Hz), from the first stamp at which every replayed
+:func:`align` turns a :class:`~psto_mj.sim2real.logio.FlightLog` (or a
+:class:`~psto_mj.sim2real.profiles.Team`: several logs, any topic profile) into a :class:`FrameStream`:
+one :class:`Frame` per policy step at ``rate_hz`` (10 Hz), from the first stamp at which every replayed
 pursuer has both its odometry and a cloud, to the last at which all of them still have both. Clouds
 are streamed (at most one decoded cloud per pursuer is held at a time).
 
 What a frame at time t holds, per pursuer i (the rules the replay and the recorder share):
 
-* **Own cloud** -- the newest ``/quad{i}/cloud_registered_body`` stamped at or before t (reused while
-  newer ones are missing), converted from the body/IMU frame Swarm-LIO publishes to the sensor (PSTO)
-  frame by subtracting ``lidar_offset`` (default :data:`psto_mj.tasks.lidar.LIDAR_OFFSET`, the LiDAR
-  0.09 m above the centre of mass; a real airframe passes its own IMU-to-LiDAR translation).
+* **Own cloud** -- the newest cloud stamped at or before t (reused while newer ones are missing),
+  converted to the sensor (PSTO) frame -- body axes at the LiDAR origin -- with the pursuer's
+  :class:`~psto_mj.sim2real.conventions.Extrinsic`: a body-frame cloud minus its translation (default
+  :data:`psto_mj.tasks.lidar.LIDAR_OFFSET`, the simulated LiDAR 0.09 m above the centre of mass), a
+  LiDAR-frame cloud rotated by its rotation.
 * **Own odometry** -- the newest own message stamped at or before t (nearest-before: causal, like the
-  onboard policy, which never sees the next estimate). Own data is onboard, so receive times do not gate it.
+  onboard policy, which never sees the next estimate). Own data is onboard, so receive times do not gate
+  it. Velocities are world-frame, whatever twist convention the log uses (the profile says).
+* **Fresh** -- own cloud and odometry each at most ``stale_after`` (2 s) old; a pursuer that is not
+  fresh at a frame gets no PSTO and no action there (its row is invalid).
 * **Messages** -- teammates' and the evader's odometry *as received*: a message becomes usable at the
   first frame whose time is >= its receive (log) time, and is then fused with its header stamp, so
   delays, jitter, reordering and gaps reach the filters as they happened. A log has one receive time
-  per message, so every pursuer receives it at that time.
+  per message, so every pursuer receives it at that time. A receive time further than ``max_delay``
+  (5 s) from its stamp plus the topic's median delay is a clock jump of one of the two clocks: the
+  message is delivered at its stamp plus the median delay instead (a warning counts them).
 * **Evader observation** -- the evader topic carries the state that was shared. Pursuer i observes the
   evader at a frame when an evader message that became usable at this frame lies within
   ``evader_range`` (10 m, the LiDAR range) of i's LiDAR origin at the frame. A message observed by
   nobody is dropped; one observed by anyone goes to every pursuer (observations are shared over the link).
   Line of sight is not checked (a log has no map): the recorder writes the evader's state only at
   steps where some pursuer saw it (range and line of sight), so a recorded episode replays the same.
+  Without an evader (``evader=None``) the intent channel holds the teammates only, and a
+  :class:`NoEvaderWarning` says so.
+
+Gaps and clock jumps: where none of the replayed pursuers' own streams has a stamp for longer than
+``max_gap`` (2 s), the frame grid skips ahead to the next stamp (a :class:`~psto_mj.sim2real.logio.
+LogClockWarning` lists the gaps), so the number of frames -- and the memory -- follows the data, not the
+clock: a clock that jumps by days adds no frames.
 
 Times: stamps within ``tolerance`` (1 us) of a frame time count as at that frame -- float-second
 writers put stamps a few hundred ns off the grid at epoch times. The estimator runs on a clock
-relative to the first frame, ``k / rate_hz`` at frame k, and stamps on the grid map to exactly those
-values: the simulator's clock is ``step * control_dt``, so a recorded episode sees the same floats.
+relative to the first frame, ``k / rate_hz`` at frame k of the grid, and stamps on the grid map to
+exactly those values: the simulator's clock is ``step * control_dt``, so a recorded episode sees the
+same floats.
 
 Missing pursuers: a pursuer with odometry but no cloud is a teammate only (its states reach the
 others; it gets no PSTO); one with neither, or a cloud but no odometry, is never heard of. Each case
 warns with :class:`MissingTeammateWarning` (``strict=True`` raises instead); if no pursuer has both
-topics, or the evader has no odometry topic, :class:`~psto_mj.sim2real.logio.LogFormatError` names
-the missing topics.
+topics, or a named evader has no odometry, :class:`~psto_mj.sim2real.logio.LogFormatError` names the
+missing topics, the profile and what the logs have.
 """
 
 from __future__ import annotations
@@ -46,16 +61,37 @@ from typing import NamedTuple
 import numpy as np
 
 from psto_mj.geometry import quat_to_mat
-from psto_mj.sim2real.logio import CloudFrame, FlightLog, LogFormatError, LogWarning, Odometry
-from psto_mj.sim2real.schema import cloud_topic, odom_topic
+from psto_mj.sim2real.conventions import Extrinsic
+from psto_mj.sim2real.logio import (
+    CloudFrame,
+    FlightLog,
+    LogClockWarning,
+    LogCorruptionWarning,
+    LogFormatError,
+    LogWarning,
+    Odometry,
+)
+from psto_mj.sim2real.profiles import DEFAULT_PROFILE, DroneSource, Team, resolve_team
 from psto_mj.tasks.lidar import LIDAR_OFFSET
 from psto_mj.validation import check_positive, check_real, check_vector
 
-__all__ = ["Deliveries", "Frame", "FrameConfig", "FrameStream", "MissingTeammateWarning", "align"]
+__all__ = [
+    "Deliveries",
+    "Frame",
+    "FrameConfig",
+    "FrameStream",
+    "MissingTeammateWarning",
+    "NoEvaderWarning",
+    "align",
+]
 
 
 class MissingTeammateWarning(LogWarning):
     """A listed pursuer lacks its odometry or cloud topic; it is replayed as a teammate only or not at all."""
+
+
+class NoEvaderWarning(LogWarning):
+    """The replay runs without an evader: the intent channel holds the teammates only."""
 
 
 @dataclass(frozen=True)
@@ -65,17 +101,31 @@ class FrameConfig:
     rate_hz: float = 10.0
     """Policy rate (the simulator's 1 / control_dt)."""
     lidar_offset: tuple[float, float, float] = tuple(LIDAR_OFFSET.tolist())  # type: ignore[assignment]
-    """LiDAR origin in the body (odometry) frame, m: cloud points minus this are sensor-frame points."""
+    """LiDAR origin in the body (odometry) frame, m, when :class:`FrameStream` is given a bare log (a
+    :class:`~psto_mj.sim2real.profiles.Team` carries each pursuer's own extrinsic)."""
     evader_range: float = 10.0
     """A pursuer observes a shared evader state within this distance of its LiDAR, m."""
     tolerance: float = 1e-6
     """Stamps this close to a frame time count as at that frame, s."""
+    stale_after: float = 2.0
+    """Own cloud or odometry older than this (s) makes the pursuer's row invalid at that frame (twice the
+    teammate tracks' lifetime: an own estimate that old is an outage, not a delay)."""
+    max_gap: float = 2.0
+    """No own stamp of any replayed pursuer for longer than this (s): the frame grid skips the gap."""
+    max_delay: float = 5.0
+    """A receive time further than this (s) from stamp + median delay is a clock jump, not a delay."""
 
     def __post_init__(self) -> None:
         o = "FrameConfig"
         check_real(o, "rate_hz", self.rate_hz, 0.1, 1000.0)
         check_vector(o, "lidar_offset", self.lidar_offset, 3)
-        check_positive(o, ("evader_range", self.evader_range))
+        check_positive(
+            o,
+            ("evader_range", self.evader_range),
+            ("stale_after", self.stale_after),
+            ("max_gap", self.max_gap),
+            ("max_delay", self.max_delay),
+        )
         check_real(o, "tolerance", self.tolerance, 0.0, 0.5 / self.rate_hz, hi_open=True)
 
 
@@ -96,94 +146,132 @@ class Deliveries(NamedTuple):
 class Frame:
     """Everything the replay needs at one policy step; per-pursuer arrays are (P, ...)."""
 
-    index: int
-    t: float  # relative clock, s: index / rate_hz
+    index: int  # row of the output
+    t: float  # relative clock, s: k / rate_hz at grid step k
     t_ns: int  # absolute frame time on the log's clock, ns
     clouds: list[np.ndarray]  # sensor-frame (Ni, 3) float32 clouds; empty for pursuers not replayed
     pos: np.ndarray  # own odometry, world frame (zeros where unknown)
     quat: np.ndarray  # (w, x, y, z), identity where unknown
     vel: np.ndarray  # world frame
     omega: np.ndarray  # twist.angular as logged (body rates)
-    origin: np.ndarray  # LiDAR origin in the world: pos + R lidar_offset
+    origin: np.ndarray  # LiDAR origin in the world: pos + R extrinsic translation
     replayed: np.ndarray  # (P,) bool: has a cloud and odometry, gets a PSTO and an action
     known: np.ndarray  # (P,) bool: own odometry known at this frame
+    fresh: np.ndarray  # (P,) bool: own cloud and odometry at most stale_after old
     cloud_age: np.ndarray  # (P,) s since the cloud's stamp (inf if none)
     odom_age: np.ndarray  # (P,) s since the own odometry's stamp (inf if none)
     messages: Deliveries
     evader_observed: np.ndarray  # (P,) bool
 
 
-def _odometry_or_none(log: FlightLog, drone: int) -> tuple[Odometry | None, str]:
-    if odom_topic(drone) not in log.topics:
-        return None, f"no topic {odom_topic(drone)}"
+def _odometry_or_none(src: DroneSource | None) -> tuple[Odometry | None, str]:
+    if src is None:
+        return None, "no log"
+    if not src.has_state():
+        return None, f"no topic {src.state_topic}"
     try:
-        return log.odometry(drone), ""
-    except LogFormatError as err:  # the topic exists but nothing in it is readable
+        return src.odometry(), ""
+    except LogFormatError as err:  # the topic exists but nothing in it is usable
         return None, str(err)
 
 
 class FrameStream:
-    """Policy-rate frames of one log for a team; iterate it (once per pass) to get :class:`Frame` s.
+    """Policy-rate frames of a team's logs; iterate it (once per pass) to get :class:`Frame` s.
 
     Args:
-        log: an opened flight log.
+        team: a :class:`~psto_mj.sim2real.profiles.Team` (logs resolved with a profile), or one opened
+            flight log in the default profile (its extrinsic ``cfg.lidar_offset``).
         pursuers: drone ids of the team, in the order of the output rows.
-        evader: drone id of the evader.
+        evader: drone id of the evader, or None to replay without one.
         cfg: alignment settings.
         strict: raise :class:`LogFormatError` instead of warning about a missing pursuer topic.
     """
 
     def __init__(
         self,
-        log: FlightLog,
+        team: Team | FlightLog,
         pursuers: Sequence[int],
-        evader: int,
+        evader: int | None,
         cfg: FrameConfig | None = None,
         *,
         strict: bool = False,
     ) -> None:
-        self.log, self.cfg = log, cfg or FrameConfig()
-        self.pursuers, self.evader = tuple(int(p) for p in pursuers), int(evader)
+        self.cfg = cfg or FrameConfig()
+        self.pursuers = tuple(int(p) for p in pursuers)
+        self.evader = None if evader is None else int(evader)
         if not self.pursuers:
             raise ValueError("at least one pursuer id is needed")
         if len(set(self.pursuers)) != len(self.pursuers):
             raise ValueError(f"pursuer ids repeat: {list(self.pursuers)}")
         if self.evader in self.pursuers:
             raise ValueError(f"drone {self.evader} cannot be both a pursuer and the evader")
+        if isinstance(team, FlightLog):
+            team = resolve_team(
+                [team], self.pursuers, self.evader, DEFAULT_PROFILE, lidar_offset=self.cfg.lidar_offset
+            )
+        self.team = team
+        self.log = team.logs[0] if team.logs else None  # the log, for one-log teams
+        where = self.log.path if len(team.logs) == 1 else "the logs"  # type: ignore[union-attr]
         n = len(self.pursuers)
         self.period_ns = int(round(1e9 / self.cfg.rate_hz))
         self.dt = 1.0 / self.cfg.rate_hz
         self._tol_ns = int(round(self.cfg.tolerance * 1e9))
 
-        evader_odom, why = _odometry_or_none(log, self.evader)
-        if evader_odom is None:
-            raise LogFormatError(f"{log.path}: the evader (drone {self.evader}): {why}; {self._ids_hint()}")
+        evader_odom = None
+        if self.evader is not None:
+            src = team.source(self.evader)
+            evader_odom, why = _odometry_or_none(src)
+            if evader_odom is None:
+                place = src.log.path if src is not None else where
+                there = team.describe_topics(self.evader)
+                raise LogFormatError(
+                    f"{place}: the evader (drone {self.evader}): {why}; {there}. Omit --evader to replay "
+                    f"with the teammates only"
+                )
+        else:
+            warnings.warn(
+                NoEvaderWarning(
+                    "no evader: the replay runs with the intent channel holding the teammates only"
+                ),
+                stacklevel=3,
+            )
         self.odom: list[Odometry | None] = []
         self.cloud_streams = []
+        self.extrinsics: list[Extrinsic] = []
+        self.cloud_frames: list[str] = []
         problems = []
         for d in self.pursuers:
-            odom, why_odom = _odometry_or_none(log, d)
-            has_cloud = cloud_topic(d) in log.topics
-            stream = log.clouds(d) if has_cloud else None
+            src = team.source(d)
+            odom, why_odom = _odometry_or_none(src)
+            has_cloud = src is not None and src.has_cloud()
+            stream = src.log.clouds(src.cloud_topic) if has_cloud else None  # type: ignore[union-attr, arg-type]
             if stream is not None and len(stream) == 0:
                 stream = None
-            if odom is None and stream is None:
-                problems.append(f"pursuer {d}: {why_odom} and no readable {cloud_topic(d)}; never heard of")
+            cloud = src.cloud_topic if src is not None else "cloud"
+            if src is None:
+                problems.append(f"pursuer {d}: no log; never heard of")
+            elif odom is None and stream is None:
+                problems.append(f"pursuer {d}: {why_odom} and no readable {cloud}; never heard of")
             elif odom is None:
                 problems.append(f"pursuer {d}: {why_odom}; its cloud cannot be placed, never heard of")
                 stream = None
             elif stream is None:
-                problems.append(f"pursuer {d}: no readable {cloud_topic(d)}; a teammate only (no PSTO)")
+                problems.append(f"pursuer {d}: no readable {cloud}; a teammate only (no PSTO)")
             self.odom.append(odom)
             self.cloud_streams.append(stream)
+            self.extrinsics.append(src.extrinsic if src is not None else Extrinsic())
+            self.cloud_frames.append(src.cloud_frame if src is not None else "body")
         self.replayed = np.array([s is not None for s in self.cloud_streams])
         self.heard = np.array([o is not None for o in self.odom])
         if not self.replayed.any():
-            raise LogFormatError(f"{log.path}: no pursuer can be replayed: {'; '.join(problems)}")
+            details = "; ".join(problems)
+            raise LogFormatError(
+                f"{where}: no pursuer can be replayed: {details}; {team.describe_topics(self.pursuers[0])}"
+            )
         for text in problems:
             if strict:
-                raise LogFormatError(f"{log.path}: {text} (strict mode)")
-            warnings.warn(MissingTeammateWarning(f"{log.path}: {text}"), stacklevel=3)
+                raise LogFormatError(f"{where}: {text} (strict mode)")
+            warnings.warn(MissingTeammateWarning(f"{where}: {text}"), stacklevel=3)
 
         # The common span of the replayed pursuers' own streams.
         firsts, lasts = [], []
@@ -194,22 +282,54 @@ class FrameStream:
         self.t0_ns, self.t_end_ns = max(firsts), min(lasts)
         if self.t_end_ns + self._tol_ns < self.t0_ns:
             raise LogFormatError(
-                f"{log.path}: the pursuers' odometry and clouds share no time span (one stream ends at "
-                f"{self.t_end_ns / 1e9:.3f} s before another starts at {self.t0_ns / 1e9:.3f} s)"
+                f"{where}: the pursuers' odometry and clouds share no time span (one stream ends at "
+                f"{self.t_end_ns / 1e9:.3f} s before another starts at {self.t0_ns / 1e9:.3f} s); if the "
+                f"logs' clocks disagree, pass --align-clocks"
             )
-        self.num_frames = (self.t_end_ns + self._tol_ns - self.t0_ns) // self.period_ns + 1
+        self.grid = self._grid()
         self._messages = self._message_table(evader_odom, n)
 
+    def _grid(self) -> np.ndarray:
+        """Grid steps k of the frames: the span, minus gaps longer than max_gap (pauses, clock jumps)."""
+        lo, hi = self.t0_ns - self._tol_ns, self.t_end_ns + self._tol_ns
+        own = [o.stamp_ns for o, s in zip(self.odom, self.cloud_streams) if s is not None]  # type: ignore[union-attr]
+        own += [s.stamp_ns for s in self.cloud_streams if s is not None]
+        stamps = np.unique(np.concatenate(own))
+        stamps = stamps[(stamps >= lo) & (stamps <= hi)]
+        gaps = np.flatnonzero(np.diff(stamps) > int(self.cfg.max_gap * 1e9))
+        starts = np.concatenate([[self.t0_ns], stamps[gaps + 1]])
+        ends = np.concatenate([stamps[gaps], [self.t_end_ns]])
+        k0 = -((self._tol_ns + self.t0_ns - starts) // self.period_ns)  # ceil((start - tol - t0) / period)
+        k1 = (ends + self._tol_ns - self.t0_ns) // self.period_ns
+        grid = np.concatenate([np.arange(a, b + 1, dtype=np.int64) for a, b in zip(k0, k1, strict=True)])
+        if gaps.size:
+            widths = (stamps[gaps + 1] - stamps[gaps]) / 1e9
+            big = int(np.argmax(widths))
+            warnings.warn(
+                LogClockWarning(
+                    f"the pursuers' own streams have {gaps.size} gap(s) longer than {self.cfg.max_gap:g} s "
+                    f"(largest {widths[big]:.3f} s, from stamp {stamps[gaps[big]] / 1e9:.3f} s: a clock jump "
+                    f"or a recording pause); the replay skips them ({grid.size} frames in {gaps.size + 1} "
+                    f"segments)"
+                ),
+                stacklevel=4,
+            )
+        return grid
+
     def _ids_hint(self) -> str:
-        return f"drone ids in this log: {', '.join(map(str, self.log.drone_ids())) or 'none'}"
+        return self.team.available()
 
     def __len__(self) -> int:
-        return int(self.num_frames)
+        return int(self.grid.shape[0])
+
+    @property
+    def num_frames(self) -> int:
+        return len(self)
 
     @property
     def times_ns(self) -> np.ndarray:
         """(T,) absolute frame times, ns."""
-        return self.t0_ns + np.arange(len(self), dtype=np.int64) * self.period_ns
+        return self.t0_ns + self.grid * self.period_ns
 
     def relative(self, stamp_ns: np.ndarray) -> np.ndarray:
         """Stamps (ns) on the replay's relative clock, s; stamps on the frame grid give exactly k / rate."""
@@ -218,12 +338,31 @@ class FrameStream:
         on_grid = np.abs(d - k.astype(np.int64) * self.period_ns) <= self._tol_ns
         return np.where(on_grid, k * self.dt, d / 1e9)
 
-    def _message_table(self, evader_odom: Odometry, n: int) -> dict[str, np.ndarray]:
+    def _message_table(self, evader_odom: Odometry | None, n: int) -> dict[str, np.ndarray]:
         """Every teammate and evader message, sorted by (receive time, stamp, subject)."""
-        parts = [(j, o) for j, o in enumerate(self.odom) if o is not None] + [(n, evader_odom)]
+        parts = [(j, o) for j, o in enumerate(self.odom) if o is not None]
+        parts += [(n, evader_odom)] if evader_odom is not None else []
         subj = np.concatenate([np.full(len(o), j) for j, o in parts])
         stamp = np.concatenate([o.stamp_ns for _, o in parts])
-        recv = np.concatenate([(np.round(o.log_time * 1e9)).astype(np.int64) for _, o in parts])
+        recvs, jumps = [], []
+        for _, o in parts:
+            recv = np.round(o.log_time * 1e9).astype(np.int64)
+            lag = recv - o.stamp_ns
+            med = int(np.median(lag))
+            jumped = np.abs(lag - med) > int(self.cfg.max_delay * 1e9)
+            if jumped.any():  # one of the two clocks jumped: deliver at the stamp plus the usual delay
+                recv = np.where(jumped, o.stamp_ns + med, recv)
+                jumps.append(f"{o.topic}: {int(jumped.sum())}")
+            recvs.append(recv)
+        recv = np.concatenate(recvs)
+        if jumps:
+            warnings.warn(
+                LogClockWarning(
+                    f"receive times more than {self.cfg.max_delay:g} s off their stamps (clock jumps) for "
+                    f"{', '.join(jumps)} message(s); delivered at the stamp plus the median delay"
+                ),
+                stacklevel=4,
+            )
         order = np.lexsort((subj, stamp, recv))
         table = {
             "subject": subj[order],
@@ -236,20 +375,27 @@ class FrameStream:
         table["log_time"] = self.relative(table["recv_ns"])
         return table
 
+    def _origins(self, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """LiDAR origins in the world, computed as the simulator's perception computes them."""
+        offsets = np.array([e.translation for e in self.extrinsics], np.float64)
+        if (offsets == offsets[0]).all():
+            return pos + quat_to_mat(quat) @ offsets[0]
+        return np.stack([pos[i] + quat_to_mat(quat[i]) @ offsets[i] for i in range(len(offsets))])
+
     def __iter__(self) -> Iterator[Frame]:
         cfg, n = self.cfg, len(self.pursuers)
-        offset = np.asarray(cfg.lidar_offset, np.float64)
-        offset32 = offset.astype(np.float32)
+        stale_ns = int(cfg.stale_after * 1e9)
         cursors = [_CloudCursor(s) if s is not None else None for s in self.cloud_streams]
         empty = np.zeros((0, 3), np.float32)
         msg, first_unused = self._messages, 0
-        for k in range(len(self)):
+        for row, k in enumerate(self.grid.tolist()):
             t_ns = self.t0_ns + k * self.period_ns
             horizon = t_ns + self._tol_ns
             pos, vel, omega = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
             quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
             known = np.zeros(n, bool)
             odom_age, cloud_age = np.full(n, np.inf), np.full(n, np.inf)
+            fresh = np.zeros(n, bool)
             for i, o in enumerate(self.odom):
                 if o is None:
                     continue
@@ -257,24 +403,36 @@ class FrameStream:
                 if j >= 0:
                     pos[i], quat[i], vel[i], omega[i] = o.pos[j], o.quat[j], o.vel[j], o.ang_vel[j]
                     known[i], odom_age[i] = True, (t_ns - int(o.stamp_ns[j])) / 1e9
+                    fresh[i] = t_ns - int(o.stamp_ns[j]) <= stale_ns
             clouds = []
             for i, cur in enumerate(cursors):
                 cf = cur.at(horizon) if cur is not None else None
                 if cf is None:
                     clouds.append(empty)
+                    fresh[i] = False
                     continue
-                clouds.append(cf.points - offset32)  # body (IMU) frame -> sensor frame, float32
+                # body (IMU) or LiDAR frame -> sensor frame (body axes at the LiDAR origin), float32
+                clouds.append(self.extrinsics[i].to_sensor(cf.points, self.cloud_frames[i]))
                 cloud_age[i] = t_ns / 1e9 - cf.t
-            # The PSTO frame's origin, computed as the simulator's perception computes it.
-            origin = pos + quat_to_mat(quat) @ offset
+                fresh[i] &= t_ns - int(self.cloud_streams[i].stamp_ns[cur.index]) <= stale_ns  # type: ignore[union-attr]
+            origin = self._origins(pos, quat)
             last = int(np.searchsorted(msg["recv_ns"], horizon, side="right"))
             sel = slice(first_unused, last)
             first_unused = last
-            delivered, observed = self._observe(msg, sel, origin, known & self.replayed, n)
+            delivered, observed = self._observe(msg, sel, origin, known & self.replayed & fresh, n)
             yield Frame(
-                k, k * self.dt, t_ns, clouds, pos, quat, vel, omega, origin,
-                self.replayed.copy(), known, cloud_age, odom_age, delivered, observed,
+                row, k * self.dt, t_ns, clouds, pos, quat, vel, omega, origin,
+                self.replayed.copy(), known, fresh, cloud_age, odom_age, delivered, observed,
             )  # fmt: skip
+        failed = {s.topic: c.failed for s, c in zip(self.cloud_streams, cursors) if c and c.failed}  # type: ignore[union-attr]
+        if failed:
+            listing = ", ".join(f"{t}: {c}" for t, c in failed.items())
+            warnings.warn(
+                LogCorruptionWarning(
+                    f"clouds that do not deserialise ({listing}); the previous cloud stood in"
+                ),
+                stacklevel=2,
+            )
 
     def _observe(
         self, msg: dict[str, np.ndarray], sel: slice, origin: np.ndarray, observers: np.ndarray, n: int
@@ -297,26 +455,33 @@ class FrameStream:
 
 
 class _CloudCursor:
-    """The newest cloud of one stream stamped at or before a (non-decreasing) time, decoded lazily."""
+    """The newest decodable cloud of one stream stamped at or before a (non-decreasing) time, decoded
+    lazily; ``index`` is that cloud's position in the stream."""
 
     def __init__(self, stream) -> None:
         self._stamps = stream.stamp_ns
-        self._it = stream.frames()
-        self._index = -1  # index of self._current in the stream
+        self._it = stream.frames_or_none()
+        self._read = -1  # position of the last cloud read from the stream
+        self.index = -1
+        self.failed = 0
         self._current: CloudFrame | None = None
 
     def at(self, t_ns: int) -> CloudFrame | None:
         want = int(np.searchsorted(self._stamps, t_ns, side="right")) - 1
-        while self._index < want:
-            self._current = next(self._it)
-            self._index += 1
-        return self._current if want >= 0 else None
+        while self._read < want:
+            cf = next(self._it)
+            self._read += 1
+            if cf is None:
+                self.failed += 1  # keep the previous cloud (it ages, and goes stale)
+            else:
+                self._current, self.index = cf, self._read
+        return self._current
 
 
 def align(
-    log: FlightLog,
+    log: Team | FlightLog,
     pursuers: Sequence[int],
-    evader: int,
+    evader: int | None,
     cfg: FrameConfig | None = None,
     *,
     strict: bool = False,

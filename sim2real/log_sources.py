@@ -11,8 +11,10 @@ kind of damage, which :func:`~psto_mj.sim2real.logio.open_log` turns into warnin
 
 from __future__ import annotations
 
+import struct
 from collections import Counter
 from collections.abc import Iterator, Sequence
+from numbers import Integral
 from pathlib import Path
 from typing import NamedTuple
 
@@ -27,8 +29,13 @@ from .schema import (
     LogTruncatedWarning,
     LogWarning,
     Typestore,
+    known_type,
     make_typestore,
 )
+
+_STAMP_CDR = {0: struct.Struct(">iI"), 1: struct.Struct("<iI")}  # by the CDR encapsulation's endianness
+_STAMP_ROS1 = struct.Struct("<4xII")  # uint32 seq, then the stamp
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
 
 
 class TopicInfo(NamedTuple):
@@ -49,8 +56,38 @@ class LogSource:
     def raw(self, topic: str) -> Iterator[tuple[int, memoryview | bytes]]:
         raise NotImplementedError
 
+    def raw_many(self, topics: Sequence[str]) -> Iterator[tuple[str, int, memoryview | bytes]]:
+        """(topic, log time ns, payload) of several topics; each topic's messages in :meth:`raw` order."""
+        for topic in topics:
+            for log_time, data in self.raw(topic):
+                yield topic, log_time, data
+
+    def heads(self, topic: str) -> Iterator[tuple[int, memoryview | bytes]]:
+        """(log time ns, payload or a prefix of it holding the header stamp), in :meth:`raw` order."""
+        return self.raw(topic)
+
+    store: Typestore
+    ros1: bool = False  # ROS 1 serialisation (else CDR)
+    reads_topics_together: bool = False  # raw_many() is one pass (cheaper than a pass per topic)
+
     def deserialize(self, raw: memoryview | bytes, msgtype: str) -> object:
         raise NotImplementedError
+
+    def knows(self, msgtype: str) -> bool:
+        """Whether messages of ``msgtype`` can be deserialised (the log or the type store defines it)."""
+        return known_type(msgtype, self.store)
+
+    def header_stamp_ns(self, raw: memoryview | bytes, msgtype: str) -> int:
+        """Header stamp of a message whose first field is a ``std_msgs/Header``, read from the raw bytes
+        (no deserialisation: indexing a log of large clouds must not decode every cloud)."""
+        ros1 = self.ros1 or msgtype in getattr(self, "ros1_types", ())
+        if ros1:
+            sec, nanosec = _STAMP_ROS1.unpack_from(raw, 0)
+        else:
+            sec, nanosec = _STAMP_CDR[raw[1] & 1].unpack_from(raw, 4)
+        if nanosec >= 1_000_000_000:
+            raise ValueError(f"nanosec {nanosec} out of range")
+        return int(sec) * 1_000_000_000 + int(nanosec)
 
 
 _SCHEMA_STORES: dict[tuple, Typestore] = {}
@@ -63,6 +100,8 @@ def _normalize_type(name: str) -> str:
 
 
 class _McapSource(LogSource):
+    reads_topics_together = True
+
     def __init__(self, files: Sequence[Path], message_compression: bool = False) -> None:
         self.kind = "MCAP"
         self.files = [McapFile(f) for f in files]
@@ -117,10 +156,50 @@ class _McapSource(LogSource):
         return store
 
     def raw(self, topic: str) -> Iterator[tuple[int, memoryview | bytes]]:
-        for f, ids in zip(self.files, self.topic_channels.get(topic, []), strict=True):
-            if ids:
-                for log_time, data in f.messages(ids):
-                    yield log_time, zstandard.decompress(data) if self.message_compression else data
+        for _, log_time, data in self.raw_many([topic]):
+            yield log_time, data
+
+    def raw_many(self, topics: Sequence[str]) -> Iterator[tuple[str, int, memoryview | bytes]]:
+        """One pass over each file for all ``topics`` (each chunk is decompressed once, not per topic)."""
+        for i, f in enumerate(self.files):
+            owner = {cid: t for t in topics if t in self.topic_channels for cid in self.topic_channels[t][i]}
+            if owner:
+                for cid, log_time, data in f.channel_messages(set(owner)):
+                    yield owner[cid], log_time, self._payload(data)
+
+    def _payload(self, data: memoryview | bytes) -> memoryview | bytes:
+        # Per message by its magic: metadata.yaml can claim compression that was not applied
+        # (a CDR payload starts 00 0x, never with the zstd magic).
+        if self.message_compression and bytes(data[:4]) == ZSTD_MAGIC:
+            try:
+                return zstandard.decompress(data)
+            except zstandard.ZstdError:
+                return b""  # a damaged compressed payload: it fails to deserialise, counted there
+        return data
+
+    def heads(self, topic: str) -> Iterator[tuple[int, memoryview | bytes]]:
+        if self.message_compression:  # the stamp is inside the compressed payload
+            return self.raw(topic)
+        return (
+            item
+            for f, ids in zip(self.files, self.topic_channels.get(topic, []), strict=True)
+            if ids
+            for item in f.heads(ids)
+        )
+
+    def check_message_compression(self, meta_path: Path) -> None:
+        """Note (once) when metadata.yaml says messages are zstd-compressed but they are not."""
+        for f in self.files:
+            for _, data in f.messages(set(f.channels)):
+                if bytes(data[:4]) != ZSTD_MAGIC:
+                    self.notes.append(
+                        (
+                            LogWarning,
+                            f"{meta_path}: compression_mode is 'message' but the messages are not "
+                            f"zstd-compressed; read as uncompressed",
+                        )
+                    )
+                return  # the first message decides the note; raw() still checks every message
 
     def deserialize(self, raw: memoryview | bytes, msgtype: str) -> object:
         if self.ros1_types and msgtype in self.ros1_types:
@@ -135,6 +214,7 @@ class _RosbagsSource(LogSource):
         from rosbags.highlevel import AnyReader
 
         self.kind, self.path, self.notes = kind, path, []
+        self.ros1 = False
         self._reader = lambda: AnyReader([path], default_typestore=make_typestore())
         try:
             with self._reader() as reader:
@@ -184,17 +264,28 @@ def folder_source(path: Path) -> LogSource:
         info = YAML(typ="safe").load(meta_path.read_text())["rosbag2_bagfile_information"]
         storage = info["storage_identifier"]
         files = [path / Path(p).name for p in info["relative_file_paths"]]
-        mode = (info.get("compression_mode") or "").lower()
+        mode = str(info.get("compression_mode") or "").lower()
+        listed = info.get("message_count")
     except Exception as err:  # noqa: BLE001 -- malformed YAML or keys: one clear line
         raise LogFormatError(
             f"{meta_path}: not valid rosbag2 metadata ({type(err).__name__}: {err})"
         ) from err
+    if mode not in ("", "none", "file", "message"):
+        raise LogFormatError(
+            f"{meta_path}: compression_mode {mode!r} is not one of '', 'none', 'file', 'message'"
+        )
     if storage != "mcap" or mode == "file":
         return _RosbagsSource(path, f"rosbag2 folder ({storage} storage)")
     if missing := [f.name for f in files if not f.exists()]:
         raise LogFormatError(f"{path}: metadata.yaml lists storage file(s) that are missing: {missing}")
     src = _McapSource(files, message_compression=mode == "message")
-    if (listed := info.get("message_count")) and listed > (got := sum(t.count for t in src.topics.values())):
+    if src.message_compression:
+        src.check_message_compression(meta_path)
+    got = sum(t.count for t in src.topics.values())
+    if listed is not None and (not isinstance(listed, Integral) or isinstance(listed, bool) or listed < 0):
+        # The count is informational (the storage files are the truth): say so and go on.
+        src.notes.append((LogWarning, f"{meta_path}: message_count {listed!r} is not a count; ignored"))
+    elif listed and listed > got:
         src.notes.append((LogWarning, f"{path}: metadata.yaml lists {listed} messages, {got} were readable"))
     return src
 

@@ -1,17 +1,23 @@
 """Flight-log reading for the sim-to-real replay (docs/log_schema.md): the public API and the log CLI.
 
 Reading -- :func:`open_log` takes a rosbag2 folder (MCAP or sqlite3 storage), a bare ``.mcap`` file or
-a ROS 1 ``.bag`` and returns a :class:`FlightLog` (topics, drone ids, :class:`Odometry` arrays,
-:class:`CloudStream` of :class:`CloudFrame`). Damage found while opening (cut-short file, CRC failure,
-garbage) is reported with a :class:`LogTruncatedWarning` / :class:`LogCorruptionWarning` per kind (or
-raises :class:`LogFormatError` with ``strict=True``). The bytes come from :mod:`.log_sources`: the MCAP
+a ROS 1 ``.bag`` and returns a :class:`FlightLog` (topics, drone ids, :class:`Odometry` arrays from
+``nav_msgs/Odometry`` or ``geometry_msgs/PoseStamped`` topics, :class:`CloudStream` of
+:class:`CloudFrame`). Topics are named directly or, as drone ids, in the default profile's names.
+Damage found while opening (cut-short file, CRC failure, garbage) is reported with a
+:class:`LogTruncatedWarning` / :class:`LogCorruptionWarning` per kind (or raises
+:class:`LogFormatError` with ``strict=True``). The bytes come from :mod:`.log_sources`: the MCAP
 record parser with chunk recovery (rosbags refuses an MCAP without footer and aborts at the first
 damaged chunk), and rosbags' AnyReader for sqlite3 and ROS 1 bags.
 
 Times: ``t`` is the header stamp (float64 s; exact ``stamp_ns`` alongside), ``log_time`` the time the
 recorder received the message (the replay models delays with it). Each topic is sorted by header stamp
 (stable, so ties keep receive order) and a message repeating an earlier stamp is dropped, keeping the
-first received; both repairs are reported with a :class:`LogStampWarning`.
+first received; both repairs are reported with a :class:`LogStampWarning`. Odometry messages with a
+non-finite value in any field, or a quaternion whose norm is off 1 by more than :data:`QUAT_TOLERANCE`,
+are dropped with a :class:`LogValueWarning` (``strict=True``: refused); near-unit quaternions are
+normalised. A topic whose type the log does not define and the type store does not know raises
+:class:`UnknownMessageTypeError` (register the definition with :func:`.schema.register_types`).
 
 Writing -- :class:`LogWriter` lives in :mod:`.log_writer` and is re-exported here, as are the error and
 warning classes of :mod:`.schema`.
@@ -22,6 +28,7 @@ CLI -- ``python -m psto_mj.sim2real.logio LOG`` prints topics, counts, duration,
 from __future__ import annotations
 
 import argparse
+import struct
 import sys
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -39,28 +46,38 @@ from .schema import (
     LIVOX_TOPIC,
     LIVOX_TYPE,
     ODOM_TYPE,
+    POSE_TYPE,
+    LogClockWarning,
     LogCorruptionWarning,
     LogFormatError,
     LogStampWarning,
     LogTruncatedWarning,
+    LogValueWarning,
     LogWarning,
+    UnknownMessageTypeError,
     cloud_topic,
     drone_id_of,
     odom_topic,
     stamp_to_ns,
 )
 
+QUAT_TOLERANCE = 1e-2
+"""Quaternions with | |q| - 1 | up to this are normalised; beyond it the message is dropped."""
+
 __all__ = [
     "CloudStream",
     "FlightLog",
+    "LogClockWarning",
     "LogCorruptionWarning",
     "LogFormatError",
     "LogStampWarning",
     "LogTruncatedWarning",
+    "LogValueWarning",
     "LogWarning",
     "LogWriter",
     "Odometry",
     "TopicInfo",
+    "UnknownMessageTypeError",
     "open_log",
 ]
 
@@ -79,11 +96,12 @@ class Odometry:
     stamp_ns: np.ndarray  # (T,) int64 header stamp, ns (exact)
     log_time: np.ndarray  # (T,) receive time, s
     pos: np.ndarray  # (T, 3) world-frame position
-    quat: np.ndarray  # (T, 4) orientation, (w, x, y, z)
-    vel: np.ndarray  # (T, 3) world-frame velocity (Swarm-LIO2 convention, see schema.py)
+    quat: np.ndarray  # (T, 4) orientation, (w, x, y, z), unit norm
+    vel: np.ndarray  # (T, 3) twist.linear as recorded (world frame in the default profile, see schema.py)
     ang_vel: np.ndarray  # (T, 3) twist.angular as recorded
     frame_id: str = ""
     child_frame_id: str = ""
+    has_twist: bool = True  # False for a PoseStamped topic (vel and ang_vel are zeros)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -117,17 +135,45 @@ def _stamp_order(stamps: np.ndarray, topic: str) -> np.ndarray:
     return order[keep]
 
 
+def _odometry_row(m: object, is_pose: bool) -> tuple[tuple[float, ...], int, tuple[str, str]]:
+    """(13 values, header stamp ns, (frame_id, child_frame_id)) of one Odometry or PoseStamped message."""
+    pose = m.pose if is_pose else m.pose.pose  # type: ignore[attr-defined]
+    p, q = pose.position, pose.orientation
+    if is_pose:
+        row = (p.x, p.y, p.z, q.w, q.x, q.y, q.z, *[0.0] * 6)
+    else:
+        v, w = m.twist.twist.linear, m.twist.twist.angular  # type: ignore[attr-defined]
+        row = (p.x, p.y, p.z, q.w, q.x, q.y, q.z, v.x, v.y, v.z, w.x, w.y, w.z)
+    child = "" if is_pose else m.child_frame_id  # type: ignore[attr-defined]
+    return row, stamp_to_ns(m.header.stamp), (m.header.frame_id, child)  # type: ignore[attr-defined]
+
+
 class CloudStream:
     """Clouds of one topic in header-stamp order, decoded one at a time while iterating.
 
-    Creating the stream reads every message's stamp once (the points are not kept); iterating reads the
-    log again and yields ``(t, points)``. Out-of-order messages are held back only until their turn.
+    Creating the stream reads every message's header stamp from its raw bytes (nothing is deserialised;
+    MCAP stamps come from the open scan, so no chunk is decompressed again); iterating reads the log
+    again and yields ``(t, points)``. Out-of-order messages are held back only until their turn.
+    A cloud that does not deserialise is skipped with one warning per pass.
     """
 
     def __init__(self, log: FlightLog, topic: str, decode: Callable[..., np.ndarray]) -> None:
         self._log, self.topic, self._decode = log, topic, decode
-        seen = [(i, stamp_to_ns(m.header.stamp), lt) for i, lt, m in log._decoded(topic) if m is not None]
+        msgtype = log._known(topic)
+        seen, bad = [], 0
+        for i, (log_time, raw) in enumerate(log._src.heads(topic)):
+            try:
+                seen.append((i, log._src.header_stamp_ns(raw, msgtype), log_time))
+            except (struct.error, ValueError, IndexError):
+                bad += 1
+        if bad:
+            warnings.warn(
+                LogCorruptionWarning(f"{topic}: {bad} message(s) too short to hold a header; skipped"),
+                stacklevel=3,
+            )
         arr = np.array(seen, np.int64).reshape(-1, 3)
+        arr[:, 1] += log.stamp_shift_ns
+        arr[:, 2] += log.recv_shift_ns
         keep = _stamp_order(arr[:, 1], topic)
         self._ordinals = arr[keep, 0]
         self.stamp_ns: np.ndarray = arr[keep, 1]
@@ -138,20 +184,29 @@ class CloudStream:
     def __len__(self) -> int:
         return int(self._ordinals.shape[0])
 
-    def frames(self) -> Iterator[CloudFrame]:
-        """Decoded clouds with receive time and frame id."""
+    def frames_or_none(self) -> Iterator[CloudFrame | None]:
+        """One entry per indexed cloud, in stamp order: the decoded cloud, or None where it does not
+        deserialise (the caller keeps the previous cloud)."""
         rank = {int(o): r for r, o in enumerate(self._ordinals)}
-        pending: dict[int, object] = {}  # rank -> message that arrived before its turn
+        pending: dict[int, object | None] = {}  # rank -> message that arrived before its turn
         nxt = 0
-        for ordinal, _, msg in self._log._decoded(self.topic, warn=False):
+        for ordinal, _, msg in self._log._decoded(self.topic):
             if (r := rank.get(ordinal)) is None:
-                continue  # a dropped repeat of a stamp
+                continue  # a dropped repeat of a stamp, or a message without a readable header
             pending[r] = msg
             while nxt in pending:
                 m = pending.pop(nxt)
-                pts = self._decode(m, context=self.topic)
-                yield CloudFrame(float(self.t[nxt]), pts, float(self.log_time[nxt]), m.header.frame_id)  # type: ignore[attr-defined]
+                if m is None:
+                    yield None
+                else:
+                    pts = self._decode(m, context=self.topic)
+                    t, lt = float(self.t[nxt]), float(self.log_time[nxt])
+                    yield CloudFrame(t, pts, lt, m.header.frame_id)  # type: ignore[attr-defined]
                 nxt += 1
+
+    def frames(self) -> Iterator[CloudFrame]:
+        """Decoded clouds with receive time and frame id."""
+        return (f for f in self.frames_or_none() if f is not None)
 
     def __iter__(self) -> Iterator[tuple[float, np.ndarray]]:
         for f in self.frames():
@@ -165,11 +220,15 @@ class CloudStream:
 class FlightLog:
     """A flight log opened by :func:`open_log`: topics, drone ids, odometry arrays and cloud streams."""
 
-    def __init__(self, path: Path, source: LogSource) -> None:
-        self.path, self._src = path, source
+    def __init__(self, path: Path, source: LogSource, *, strict: bool = False) -> None:
+        self.path, self._src, self.strict = path, source, strict
         self.format: str = source.kind
         self.topics: dict[str, TopicInfo] = dict(sorted(source.topics.items()))
         self.start_time, self.end_time = (x / 1e9 for x in source.time_range)  # log time, s
+        self.stamp_shift_ns = 0  # added to every header stamp read (clock alignment across logs)
+        self.recv_shift_ns = 0  # added to every receive time read
+        self._odom_cache: dict[str, tuple[np.ndarray, np.ndarray, tuple[str, str]]] = {}
+        self._odom_failed: dict[str, int] = {}  # messages that did not deserialise, until first warned
 
     @property
     def duration(self) -> float:
@@ -189,9 +248,21 @@ class FlightLog:
             raise LogFormatError(f"{self.path}: topic {topic} has type {info.msgtype}, expected {msgtype}")
         return topic
 
+    def _known(self, topic: str) -> str:
+        """The topic's type, if it can be deserialised; else UnknownMessageTypeError (not corruption)."""
+        msgtype = self.topics[topic].msgtype
+        if not self._src.knows(msgtype):
+            raise UnknownMessageTypeError(
+                f"{self.path}: topic {topic} has type {msgtype or '(none given)'}, which this log does not "
+                f"define and the built-in type store does not know; register its .msg definition with "
+                f"psto_mj.sim2real.schema.register_types({{'{msgtype or 'pkg/msg/Type'}': TEXT}}) or under "
+                f"'types:' in a --topics YAML file"
+            )
+        return msgtype
+
     def _decoded(self, topic: str, warn: bool = True) -> Iterator[tuple[int, int, object | None]]:
         """(ordinal, log time ns, message or None when it does not deserialise) in storage order."""
-        msgtype, failed = self.topics[topic].msgtype, 0
+        msgtype, failed = self._known(topic), 0
         for i, (log_time, raw) in enumerate(self._src.raw(topic)):
             try:
                 msg: object | None = self._src.deserialize(raw, msgtype)
@@ -214,23 +285,22 @@ class FlightLog:
             if msg is not None:
                 yield log_time, msg
 
-    def odometry(self, drone_id: int) -> Odometry:
-        """Odometry of ``/quad{drone_id}/lidar_slam/odom`` as arrays (see :class:`Odometry`)."""
-        topic = self._require(odom_topic(drone_id), ODOM_TYPE)
-        rows, times, frames = [], [], ("", "")
-        for _, log_time, m in self._decoded(topic):
-            if m is None:
-                continue
-            p, q = m.pose.pose.position, m.pose.pose.orientation  # type: ignore[attr-defined]
-            v, w = m.twist.twist.linear, m.twist.twist.angular  # type: ignore[attr-defined]
-            rows.append((p.x, p.y, p.z, q.w, q.x, q.y, q.z, v.x, v.y, v.z, w.x, w.y, w.z))
-            times.append((stamp_to_ns(m.header.stamp), log_time))  # type: ignore[attr-defined]
-            frames = frames if frames[0] else (m.header.frame_id, m.child_frame_id)  # type: ignore[attr-defined]
-        if not rows:
+    def odometry(self, drone: int | str) -> Odometry:
+        """Odometry of a topic (a drone id: its default-profile topic) as arrays (see :class:`Odometry`).
+
+        ``nav_msgs/Odometry`` and ``geometry_msgs/PoseStamped`` (motion capture: no twist) are read.
+        """
+        topic = odom_topic(drone) if isinstance(drone, int) else drone
+        info = self.topics.get(topic)
+        is_pose = info is not None and info.msgtype.rsplit("/", 1)[-1] == POSE_TYPE.rsplit("/", 1)[-1]
+        self._require(topic, POSE_TYPE if is_pose else ODOM_TYPE)
+        rows, times, frames = self._odometry_rows(topic, is_pose)
+        if not len(rows):
             raise LogFormatError(f"{self.path}: topic {topic} has no readable odometry message")
-        ts = np.array(times, np.int64)
+        a, ts = self._usable_rows(topic, rows.copy(), times.copy())
+        ts = ts + np.array([self.stamp_shift_ns, self.recv_shift_ns], np.int64)
         keep = _stamp_order(ts[:, 0], topic)
-        a, ts = np.array(rows, np.float64)[keep], ts[keep]
+        a, ts = a[keep], ts[keep]
         return Odometry(
             topic,
             ts[:, 0] / 1e9,
@@ -241,11 +311,92 @@ class FlightLog:
             a[:, 7:10],
             a[:, 10:13],
             *frames,
+            has_twist=not is_pose,
         )
 
-    def clouds(self, drone_id: int) -> CloudStream:
-        """Body-frame clouds of ``/quad{drone_id}/cloud_registered_body``, streamed (:class:`CloudStream`)."""
-        return CloudStream(self, self._require(cloud_topic(drone_id), CLOUD_TYPE), decode_pointcloud2)
+    def _odometry_rows(self, topic: str, is_pose: bool) -> tuple[np.ndarray, np.ndarray, tuple[str, str]]:
+        """(T, 13) values, (T, 2) stamp / receive ns and (frame_id, child_frame_id) as stored; cached,
+        since every check of a log (clocks, extrinsics, the replay) reads the same odometry."""
+        if topic not in self._odom_cache:
+            self._read_odometry(self._odometry_topics(topic, is_pose))
+        if failed := self._odom_failed.pop(topic, 0):
+            warnings.warn(
+                LogCorruptionWarning(
+                    f"{topic}: {failed} message(s) do not deserialise as "
+                    f"{self.topics[topic].msgtype}; skipped"
+                ),
+                stacklevel=4,
+            )
+        return self._odom_cache[topic]
+
+    def _odometry_topics(self, topic: str, is_pose: bool) -> dict[str, bool]:
+        """``topic`` and, where the source reads topics together, every other uncached odometry topic
+        (the teammates' are read next anyway: one pass decompresses each chunk once) -> is a pose."""
+        want = {topic: is_pose}
+        if not self._src.reads_topics_together:
+            return want
+        kinds = {ODOM_TYPE.rsplit("/", 1)[-1]: False, POSE_TYPE.rsplit("/", 1)[-1]: True}
+        for t, info in self.topics.items():
+            kind = info.msgtype.rsplit("/", 1)[-1]
+            if kind in kinds and t not in self._odom_cache and self._src.knows(info.msgtype):
+                want.setdefault(t, kinds[kind])
+        return want
+
+    def _read_odometry(self, want: dict[str, bool]) -> None:
+        """Decode the odometry of the topics ``want`` (-> is a pose) into the cache in one pass."""
+        types = {t: self._known(t) for t in want}
+        rows: dict[str, list] = {t: [] for t in want}
+        times: dict[str, list] = {t: [] for t in want}
+        frames = dict.fromkeys(want, ("", ""))
+        for topic, log_time, raw in self._src.raw_many(list(want)):
+            try:
+                m = self._src.deserialize(raw, types[topic])
+            except Exception:  # noqa: BLE001 -- a damaged payload (no CRC to catch it): skip it
+                self._odom_failed[topic] = self._odom_failed.get(topic, 0) + 1
+                continue
+            row, stamp, ids = _odometry_row(m, want[topic])
+            rows[topic].append(row)
+            times[topic].append((stamp, log_time))
+            frames[topic] = frames[topic] if frames[topic][0] else ids
+        for t in want:
+            values = np.array(rows[t], np.float64).reshape(-1, 13)
+            self._odom_cache[t] = (values, np.array(times[t], np.int64).reshape(-1, 2), frames[t])
+
+    def _usable_rows(self, topic: str, a: np.ndarray, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Drop rows with a non-finite field or a far-from-unit quaternion; normalise the others."""
+        finite = np.isfinite(a).all(axis=1)
+        norm = np.linalg.norm(np.where(finite[:, None], a[:, 3:7], 1.0), axis=1)
+        unit = np.abs(norm - 1.0) <= QUAT_TOLERANCE
+        keep = finite & unit
+        if not keep.all():
+            fields = ("pos", "pos", "pos", "quat", "quat", "quat", "quat", "vel", "vel", "vel")
+            fields += ("ang_vel",) * 3
+            parts = []
+            if (~finite).any():
+                bad = sorted({fields[j] for j in np.flatnonzero(~np.isfinite(a[~finite]).all(axis=0))})
+                parts.append(f"{int((~finite).sum())} with a non-finite value (in {', '.join(bad)})")
+            if (finite & ~unit).any():
+                first = float(norm[finite & ~unit][0])
+                n_bad = int((finite & ~unit).sum())
+                parts.append(
+                    f"{n_bad} with a quaternion of norm outside 1 +- {QUAT_TOLERANCE:g} "
+                    f"(first |q| = {first:.6g})"
+                )
+            text = f"{self.path}: {topic}: {' and '.join(parts)} of {len(a)} message(s)"
+            if self.strict:
+                raise LogFormatError(f"{text} (strict mode: refusing them)")
+            warnings.warn(LogValueWarning(f"{text}; dropped"), stacklevel=3)
+            a, ts = a[keep], ts[keep]
+            if not len(a):
+                raise LogFormatError(f"{self.path}: topic {topic} has no usable odometry message ({text})")
+        off = np.abs(norm[keep] - 1.0) > 1e-9  # leave unit ones bit-exact; rotations are not 1e-9 sensitive
+        a[off, 3:7] /= norm[keep][off, None]
+        return a, ts
+
+    def clouds(self, drone: int | str) -> CloudStream:
+        """Clouds of a topic (a drone id: its default-profile body-frame cloud), streamed."""
+        topic = cloud_topic(drone) if isinstance(drone, int) else drone
+        return CloudStream(self, self._require(topic, CLOUD_TYPE), decode_pointcloud2)
 
     def livox_clouds(self, topic: str = LIVOX_TOPIC) -> CloudStream:
         """Raw Livox scans (``CustomMsg``) as (N, 3) LiDAR-frame points, streamed."""
@@ -267,7 +418,7 @@ def open_log(path: str | Path, *, strict: bool = False) -> FlightLog:
         if strict and category is not LogWarning:
             raise LogFormatError(f"{text} (strict mode: refusing a damaged log)")
         warnings.warn(category(text), stacklevel=2)
-    return FlightLog(path, source)
+    return FlightLog(path, source, strict=strict)
 
 
 # ================================================================================================

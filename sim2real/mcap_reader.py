@@ -13,6 +13,7 @@ import contextlib
 import mmap
 import struct
 import zlib
+from array import array
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
@@ -38,13 +39,16 @@ _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _CHUNK_HEAD = struct.Struct("<QQQI")  # message start/end time, uncompressed size, uncompressed CRC32
 _MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _MIN_CHUNK = _CHUNK_HEAD.size + 4 + 8  # + empty compression string + records length
+HEAD_BYTES = 12  # payload prefix kept per message at open: CDR encapsulation + stamp, or ROS 1 seq + stamp
+SMALL_MESSAGE = 16 << 10  # payloads up to this (odometry, tf) are kept whole at open, within the budget
+SMALL_BUDGET = 64 << 20  # bytes of small payloads kept per file; beyond, they are read from the chunks
 
 
 class _Bad(Exception):
     """Internal: bytes that do not form the record they claim to be."""
 
 
-def _string(buf: bytes | mmap.mmap, pos: int, end: int) -> tuple[str, int]:
+def _string(buf: bytes | memoryview | mmap.mmap, pos: int, end: int) -> tuple[str, int]:
     (n,) = _U32.unpack_from(buf, pos)
     if pos + 4 + n > end:
         raise _Bad("string overruns its record")
@@ -64,7 +68,7 @@ def _decompress(data: bytes, compression: str, size: int) -> bytes:
     raise _Bad(f"unsupported chunk compression {compression!r}")
 
 
-def _records(buf: bytes, start: int, end: int) -> Iterator[tuple[int, int, int]]:
+def _records(buf: bytes | memoryview, start: int, end: int) -> Iterator[tuple[int, int, int]]:
     """(opcode, body start, body end) of back-to-back records that must exactly fill buf[start:end]."""
     pos = start
     while pos < end:
@@ -88,7 +92,7 @@ class _ChunkHead(NamedTuple):
     records_end: int = -1  # < 0: all records; else a salvaged prefix of a chunk without CRC
 
 
-def _definition(buf: bytes | mmap.mmap, op: int, pos: int, end: int) -> tuple[int, int, tuple]:
+def _definition(buf: bytes | memoryview | mmap.mmap, op: int, pos: int, end: int) -> tuple[int, int, tuple]:
     """(op, id, (name, encoding, data)) of a Schema or (op, id, (topic, schema id, encoding)) of a Channel."""
     (key,) = _U16.unpack_from(buf, pos)
     if op == OP_SCHEMA:
@@ -119,8 +123,8 @@ def _chunk_head(mm: mmap.mmap, body: int, end: int) -> _ChunkHead | None:
     return _ChunkHead(crc, p + 8, data_size, compression, size) if p + 8 + data_size == end else None
 
 
-def _unpack(mm: mmap.mmap, head: _ChunkHead) -> bytes:
-    """Decompressed chunk records, checked against the header's size and CRC (when non-zero)."""
+def _unpack(mm: mmap.mmap, head: _ChunkHead, check_crc: bool = True) -> bytes:
+    """Decompressed chunk records, checked against the header's size and CRC (when non-zero and asked)."""
     try:
         data = _decompress(
             mm[head.data_start : head.data_start + head.data_size], head.compression, head.size
@@ -129,17 +133,47 @@ def _unpack(mm: mmap.mmap, head: _ChunkHead) -> bytes:
         raise _Bad(f"does not decompress ({type(err).__name__}: {err})") from None
     if len(data) != head.size:
         raise _Bad(f"decompresses to {len(data)} bytes, its header says {head.size}")
-    if head.crc and zlib.crc32(data) != head.crc:
+    if check_crc and head.crc and zlib.crc32(data) != head.crc:
         raise _Bad("CRC mismatch")
     return data
 
 
-def _chunk_records(mm: mmap.mmap, head: _ChunkHead) -> tuple[list, list[tuple[int, int]], int, str | None]:
-    """Definitions, (channel id, log time) of messages, end of the parseable records, and what broke them.
+@contextlib.contextmanager
+def _checked_records(mm: mmap.mmap, head: _ChunkHead) -> Iterator[bytes | memoryview]:
+    """:func:`_unpack`'s checked records; an uncompressed chunk as a view of the file, not a copy (the
+    scan reads each once), released on leaving so the file can close."""
+    if head.compression:
+        yield _unpack(mm, head)
+        return
+    if head.data_size != head.size:
+        raise _Bad(f"decompresses to {head.data_size} bytes, its header says {head.size}")
+    with memoryview(mm)[head.data_start : head.data_start + head.data_size] as view:
+        if head.crc and zlib.crc32(view) != head.crc:
+            raise _Bad("CRC mismatch")
+        yield view
+
+
+def _kept(buf: bytes | memoryview | mmap.mmap, start: int, end: int) -> bytes:
+    """What the open scan keeps of the payload buf[start:end]: all of a small one, else its head."""
+    return bytes(buf[start : end if end - start <= SMALL_MESSAGE else start + HEAD_BYTES])
+
+
+def _chunk_records(
+    mm: mmap.mmap, head: _ChunkHead
+) -> tuple[list, list[tuple[int, int, bytes, int]], int, str | None]:
+    """Definitions, (channel id, log time, kept payload, payload size) of messages, end of the parseable
+    records, and what broke them.
 
     Raises _Bad when the chunk does not decompress or fails its CRC.
     """
-    data = _unpack(mm, head)
+    with _checked_records(mm, head) as data:
+        return _parse_records(data)
+
+
+def _parse_records(
+    data: bytes | memoryview,
+) -> tuple[list, list[tuple[int, int, bytes, int]], int, str | None]:
+    """:func:`_chunk_records` of decompressed, checked records."""
     defs, msgs, pos = [], [], 0
     try:
         for op, b, e in _records(data, 0, len(data)):
@@ -149,11 +183,56 @@ def _chunk_records(mm: mmap.mmap, head: _ChunkHead) -> tuple[list, list[tuple[in
                 if e - b < _MSG_HEAD.size:
                     raise _Bad(f"message record of {e - b} bytes")
                 cid, _, log_time, _ = _MSG_HEAD.unpack_from(data, b)
-                msgs.append((cid, log_time))
+                msgs.append((cid, log_time, _kept(data, b + _MSG_HEAD.size, e), e - b - _MSG_HEAD.size))
             pos = e
     except (_Bad, struct.error) as err:
         return defs, msgs, pos, f"its records stop parsing at byte {pos:,} of {len(data):,} ({err})"
     return defs, msgs, pos, None
+
+
+class _MessageIndex:
+    """Every message the open scan accepted, in file order: channel id, log time, the payload's head and,
+    within :data:`SMALL_BUDGET`, whole small payloads -- so indexing a log and reading its odometry need
+    not decompress the chunks again. Memory: 23 bytes per message plus the bounded budget."""
+
+    def __init__(self) -> None:
+        self.cids, self.times, self.head_lens = array("H"), array("Q"), array("B")
+        self.heads_buf = bytearray()  # HEAD_BYTES per message, zero-padded
+        self.small: list[bytes] | None = []  # whole payloads, per message (b"" where not kept)
+        self.small_bytes = 0
+        self.partial: set[int] = set()  # channels with a payload not kept
+
+    def add(self, cid: int, log_time: int, kept: bytes, size: int) -> None:
+        self.cids.append(cid)
+        self.times.append(log_time)
+        self.head_lens.append(min(len(kept), HEAD_BYTES))
+        self.heads_buf += kept[:HEAD_BYTES].ljust(HEAD_BYTES, b"\0")
+        whole = len(kept) == size
+        if self.small is not None and whole and self.small_bytes + size <= SMALL_BUDGET:
+            self.small.append(kept)
+            self.small_bytes += size
+        elif self.small is not None and whole:
+            self.small = None  # over budget: keep nothing, rather than a part (reads would still decompress)
+        else:
+            self.partial.add(cid)
+            if self.small is not None:
+                self.small.append(b"")
+
+    def heads(self, channel_ids: set[int]) -> Iterator[tuple[int, bytes]]:
+        for k, cid in enumerate(self.cids):
+            if cid in channel_ids:
+                at = k * HEAD_BYTES
+                yield self.times[k], bytes(self.heads_buf[at : at + self.head_lens[k]])
+
+    def holds(self, channel_ids: set[int]) -> bool:
+        """Whether every payload of these channels was kept whole."""
+        return self.small is not None and self.partial.isdisjoint(channel_ids)
+
+    def payloads(self, channel_ids: set[int]) -> Iterator[tuple[int, int, bytes]]:
+        assert self.small is not None
+        for k, cid in enumerate(self.cids):
+            if cid in channel_ids:
+                yield cid, self.times[k], self.small[k]
 
 
 class McapFile:
@@ -169,7 +248,9 @@ class McapFile:
         self.schemas: dict[int, tuple[str, str, str]] = {}  # id -> (name, encoding, data)
         self.channels: dict[int, tuple[str, int, str]] = {}  # id -> (topic, schema id, message encoding)
         self.units: list[_ChunkHead | tuple[int, int]] = []  # good chunks, or (start, end) of a bare Message
+        self.unit_channels: list[frozenset[int]] = []  # channel ids of each unit's messages
         self.counts: Counter[int] = Counter()
+        self.index = _MessageIndex()
         self.time_range = (2**63, -1)
         self.bad_chunks: list[tuple[int, int, str]] = []  # (offset, bytes, reason)
         self.partial_chunks: list[tuple[int, int, str]] = []  # CRC-less, damaged: (offset, kept msgs, reason)
@@ -226,8 +307,10 @@ class McapFile:
                 if end - body < _MSG_HEAD.size:
                     return False
                 cid, _, log_time, _ = _MSG_HEAD.unpack_from(mm, body)
-                self._count(cid, log_time)
+                start = body + _MSG_HEAD.size
+                self._count(cid, log_time, _kept(mm, start, end), end - start)
                 self.units.append((body, end))
+                self.unit_channels.append(frozenset([cid]))
             elif op == OP_CHUNK:
                 if (head := _chunk_head(mm, body, end)) is None:
                     return False
@@ -242,10 +325,11 @@ class McapFile:
                     self.partial_chunks.append((pos, len(msgs), broken))
                     head = head._replace(records_end=records_end)
                 self.units.append(head)
+                self.unit_channels.append(frozenset(m[0] for m in msgs))
                 for d in defs:
                     self._define(d)
-                for cid, log_time in msgs:
-                    self._count(cid, log_time)
+                for cid, log_time, kept, size in msgs:
+                    self._count(cid, log_time, kept, size)
             elif op == OP_DATA_END:
                 self.data_end_seen = True
             elif not (OP_HEADER <= op <= OP_DATA_END or op >= 0x80):  # 0x80+: private records, skipped
@@ -258,31 +342,47 @@ class McapFile:
         op, key, value = d
         (self.schemas if op == OP_SCHEMA else self.channels).setdefault(key, value)  # type: ignore[arg-type]
 
-    def _count(self, cid: int, log_time: int) -> None:
+    def _count(self, cid: int, log_time: int, kept: bytes, size: int) -> None:
         self.counts[cid] += 1
         lo, hi = self.time_range
         self.time_range = (min(lo, log_time), max(hi, log_time))
+        self.index.add(cid, log_time, kept, size)
 
     # --- reading ------------------------------------------------------------------------------------
 
     def messages(self, channel_ids: set[int]) -> Iterator[tuple[int, memoryview | bytes]]:
         """(log time ns, CDR payload) of the given channels, in file order."""
+        for _, log_time, data in self.channel_messages(channel_ids):
+            yield log_time, data
+
+    def heads(self, channel_ids: set[int]) -> Iterator[tuple[int, bytes]]:
+        """(log time ns, first HEAD_BYTES of the payload) of the given channels, as :meth:`messages`
+        orders them -- from the open scan, without reading the file again."""
+        return self.index.heads(channel_ids)
+
+    def channel_messages(self, channel_ids: set[int]) -> Iterator[tuple[int, int, memoryview | bytes]]:
+        """(channel id, log time ns, CDR payload) of the given channels, in file order."""
+        if self.index.holds(channel_ids):  # small messages kept at open: no chunk to decompress
+            yield from self.index.payloads(channel_ids)
+            return
         with self.path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-            for unit in self.units:
+            for unit, present in zip(self.units, self.unit_channels, strict=True):
+                if present.isdisjoint(channel_ids):
+                    continue  # decompressing a chunk of other topics' messages is the cost of reading
                 if isinstance(unit, _ChunkHead):
-                    data = _unpack(mm, unit)
+                    data = _unpack(mm, unit, check_crc=False)  # checked once, when the file was opened
                     for op, b, e in _records(
                         data, 0, unit.records_end if unit.records_end >= 0 else len(data)
                     ):
                         if op == OP_MESSAGE:
                             cid, _, log_time, _ = _MSG_HEAD.unpack_from(data, b)
                             if cid in channel_ids:
-                                yield log_time, memoryview(data)[b + _MSG_HEAD.size : e]
+                                yield cid, log_time, memoryview(data)[b + _MSG_HEAD.size : e]
                 else:
                     b, e = unit
                     cid, _, log_time, _ = _MSG_HEAD.unpack_from(mm, b)
                     if cid in channel_ids:
-                        yield log_time, bytes(mm[b + _MSG_HEAD.size : e])
+                        yield cid, log_time, bytes(mm[b + _MSG_HEAD.size : e])
 
     def damage_report(self) -> list[tuple[type[LogWarning], str]]:
         """One (warning class, text) per kind of damage found by the scan."""

@@ -3,7 +3,10 @@
 Decoding never assumes a layout: it reads ``fields`` (name, offset, datatype, count), ``point_step``,
 ``row_step``, ``height``/``width`` and ``is_bigendian`` from the message and builds a strided numpy
 view over ``data`` (no per-point Python), so extra fields in any order and padding are harmless.
-Points with a NaN/inf coordinate are dropped whatever ``is_dense`` claims (drivers get it wrong).
+Decoded clouds keep only LiDAR returns (:func:`returns_only`): points with a NaN/inf coordinate are
+dropped whatever ``is_dense`` claims (drivers get it wrong), so are exact ``(0, 0, 0)`` points (how
+Ouster and other drivers mark "no return", 65 % of a real indoor scan) and points farther than
+:data:`MAX_COORD` from the sensor (float32 garbage such as 3e38 would overflow the encoder's range).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from numba import njit
 
 from .schema import (
     CLOUD_TYPE,
@@ -27,6 +31,8 @@ from .schema import (
 POINTFIELD_DTYPES: dict[int, str] = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 _CODE_OF_DTYPE = {np.dtype(v).newbyteorder("<"): k for k, v in POINTFIELD_DTYPES.items()}
 XYZ = ("x", "y", "z")
+MAX_COORD = 1.0e4
+"""A point farther than this (m) is no LiDAR return (long-range sensors reach a few hundred metres)."""
 
 
 def _where(msg: object, context: str) -> str:
@@ -75,6 +81,11 @@ def pointcloud2_fields(
 
     data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)  # type: ignore[attr-defined]
     if height * width == 0:
+        if data.size:
+            raise LogFormatError(
+                f"{where}: height={height}, width={width} (no points) but data has {data.size} bytes; "
+                f"the message is damaged"
+            )
         return {n: np.empty(0, np.dtype(layout[n][1])) for n in names}
     if row_step < width * point_step:
         raise LogFormatError(
@@ -98,19 +109,53 @@ def pointcloud2_fields(
     return {n: view[n].reshape(-1) for n in names}
 
 
-def _finite_xyz(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Stack to (N, 3) float32 and drop rows with a NaN/inf coordinate."""
+def returns_only(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Stack to (N, 3) float32 and keep the returns: finite, not (0, 0, 0), within MAX_COORD of the sensor."""
+    if all(a.dtype in _JIT_DTYPES for a in (x, y, z)):
+        pts = np.empty((x.shape[0], 3), np.float32)
+        n = _gather_returns(x, y, z, np.float32(MAX_COORD) ** 2, pts)
+        return pts if n == pts.shape[0] else pts[:n].copy()  # a copy frees the dropped rows' memory
+    return _returns_numpy(x, y, z)
+
+
+# Native-order float fields (every real driver): one fused pass, 10x the numpy passes on a 130k scan.
+_JIT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+@njit(cache=True, error_model="numpy")
+def _gather_returns(x, y, z, bound_sq, out):  # numba kernel: typed by its first call
+    """Write the returns into ``out`` in order; their count. The same float32 test as the numpy path."""
+    n = 0
+    for i in range(x.shape[0]):
+        px, py, pz = np.float32(x[i]), np.float32(y[i]), np.float32(z[i])
+        sq = px * px
+        sq += py * py
+        sq += pz * pz
+        if sq > 0 and sq <= bound_sq:  # NaN fails both; inf (and overflow to inf) exceeds the bound
+            out[n, 0], out[n, 1], out[n, 2] = px, py, pz
+            n += 1
+    return n
+
+
+def _returns_numpy(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """:func:`returns_only` for fields numba cannot read (integers, byte-swapped floats)."""
     pts = np.empty((x.shape[0], 3), np.float32)
     pts[:, 0], pts[:, 1], pts[:, 2] = x, y, z
-    fin = np.isfinite(pts)
-    finite = fin[:, 0] & fin[:, 1] & fin[:, 2]  # 40x faster than .all(axis=1) on a (N, 3) array
-    return pts if finite.all() else pts[finite]
+    # One squared norm decides all three: NaN fails both comparisons, inf and 3e38 (overflowing to inf)
+    # exceed the bound, and (0, 0, 0) -- like anything within 1e-19 m, no return either -- is not > 0.
+    # Seven passes over (N,) instead of a dozen over (N, 3): 7x faster on a 130k-point scan.
+    with np.errstate(over="ignore", invalid="ignore"):
+        sq = pts[:, 0] * pts[:, 0]
+        sq += pts[:, 1] * pts[:, 1]
+        sq += pts[:, 2] * pts[:, 2]
+    keep = (sq > 0) & (sq <= np.float32(MAX_COORD) ** 2)
+    return pts if keep.all() else pts[keep]
 
 
 def decode_pointcloud2(msg: object, *, context: str = "") -> np.ndarray:
-    """``sensor_msgs/PointCloud2`` -> (N, 3) float32 x y z, non-finite points dropped."""
+    """``sensor_msgs/PointCloud2`` -> (N, 3) float32 x y z of the returns (:func:`returns_only`)."""
     f = pointcloud2_fields(msg, XYZ, context=context)
-    return _finite_xyz(f["x"], f["y"], f["z"])
+    return returns_only(f["x"], f["y"], f["z"])
 
 
 def encode_pointcloud2(
@@ -171,7 +216,7 @@ def encode_pointcloud2(
 
 
 def decode_livox_custom(msg: object, *, context: str = "") -> np.ndarray:
-    """``livox_ros_driver2/CustomMsg`` -> (N, 3) float32 x y z (LiDAR frame), non-finite points dropped."""
+    """``livox_ros_driver2/CustomMsg`` -> (N, 3) float32 x y z (LiDAR frame) of the returns."""
     pts = msg.points  # type: ignore[attr-defined]
     try:
         x = np.fromiter((p.x for p in pts), np.float32, len(pts))
@@ -181,7 +226,7 @@ def decode_livox_custom(msg: object, *, context: str = "") -> np.ndarray:
         raise LogFormatError(
             f"{_where(msg, context or 'CustomMsg')}: points are not Livox CustomPoints ({err})"
         ) from None
-    return _finite_xyz(x, y, z)
+    return returns_only(x, y, z)
 
 
 def encode_livox_custom(

@@ -138,7 +138,10 @@ def record_episode(
     with writer:
         result = run_episode(env, controller, seed=seed, callback=on_step)
     if not any(o.any() for o in steps["evader_observed"]):
-        warnings.warn(f"{out}: the evader was never observed, so the log has no evader topic", stacklevel=2)
+        warnings.warn(
+            f"{out}: the evader was never observed, so the log has no evader topic (replay without --evader)",
+            stacklevel=2,
+        )
     return Recording(
         result,
         np.array(steps["t"]),
@@ -205,7 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     n = config.num_pursuers
     seen = int(rec.evader_observed.any(axis=1).sum())
     replay = [f"python -m psto_mj.sim2real.replay {args.out}", f"--pursuers {','.join(map(str, range(n)))}"]
-    replay += [f"--evader {n}", f"--fusion {'kalman' if args.lossy_link else 'ideal'}", "--no-boundary"]
+    replay += [f"--evader {n}"] if seen else []  # never observed: no evader topic, replay without one
+    replay += [f"--fusion {'kalman' if args.lossy_link else 'ideal'}", "--no-boundary"]
     replay += [f"--predictor {config.predictor}"]
     if getattr(controller, "path", None) is not None:  # a policy file: the same policy replays exactly
         replay += [f"--policy {controller.path}"]

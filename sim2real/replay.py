@@ -1,10 +1,16 @@
-"""Replay a flight log through the simulator's encoder and policy (schema: docs/log_schema.md).
+"""Replay flight logs through the simulator's encoder and policy (schema: docs/log_schema.md).
 
-    python -m psto_mj.sim2real.replay LOG --pursuers 0,1 --evader 2 [--policy PATH]
+    python -m psto_mj.sim2real.replay LOG [LOG ...] --pursuers 0,1 [--evader 2]
+        [--topics swarm-lio2-sim|swarm-lio2|marsim|fast-lio|FILE.yaml] [--twist-frame world|body|auto]
+        [--lidar-offset X,Y,Z[,ROLL,PITCH,YAW] | --extrinsics-from-tf] [--align-clocks] [--policy PATH]
         [--arena-radius 9.0 --arena-center X,Y | --no-boundary] --out OUT.npz [--rrd OUT.rrd]
-        [--fusion kalman|ideal] [--predictor cv|lstm] [--lidar-offset X,Y,Z] [--strict] [--quiet]
+        [--fusion kalman|ideal] [--predictor cv|lstm] [--threads 1] [--strict] [--quiet]
 
-Per policy-rate frame (:mod:`psto_mj.sim2real.frames` says how the log is aligned):
+Several logs are one per drone, in drone-id order (the sorted pursuer and evader ids) or as ``ID=PATH``;
+the topic profile (:mod:`psto_mj.sim2real.profiles`) says where each drone's streams are and which
+conventions they follow. Without ``--evader`` the replay runs with the teammates only.
+
+Per policy-rate frame (:mod:`psto_mj.sim2real.frames` says how the logs are aligned):
 
 1. the logged teammate and evader messages that arrived by now go into the simulator's filters
    through :meth:`psto_mj.comms.SharedStateEstimator.fuse` -- ``kalman`` (default) runs the same
@@ -25,7 +31,14 @@ arena is centred on its world origin (the LSTM predictor's features assume that)
 noise. Output npz: ``t`` (T,) absolute frame times (s), ``psto`` (T, P, 2, 6, 120), ``proprio`` (T, P, 12),
 ``action`` (T, P, 2) (the policy's output), plus ``t_ns``, ``command`` (the speed-limited action the drone
 would fly), ``valid`` (T, P), ``evader_observed`` (T, P), ``cloud_age`` / ``odom_age`` (T, P), ``pursuers``,
-``evader`` and ``info`` (JSON). Rows of pursuers that cannot be replayed are NaN.
+``evader`` (-1 for none), ``info`` (JSON: the settings, each pursuer's extrinsic and twist frame, and the
+summary below), and the out-of-distribution flags ``ood`` (T, P), ``saturated`` (T, P) and
+``near_uniform`` (T, P) (:mod:`psto_mj.sim2real.ood`). Rows of pursuers that cannot be replayed, or
+whose own data is stale at a frame, are NaN and not valid; a valid row is always finite.
+
+The replay runs batch-1 inference on ``threads`` torch threads (default 1: on a 2-pursuer batch more
+threads only add synchronisation) and ends with a summary: per pursuer, frames whose PSTO lies outside
+the training distribution and frames where the action distribution is saturated or near-uniform.
 """
 
 from __future__ import annotations
@@ -34,7 +47,7 @@ import argparse
 import json
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,12 +61,30 @@ from psto_mj.geometry import quat_to_mat
 from psto_mj.perception.boundary import cast_boundary
 from psto_mj.perception.pipeline import IntentEncoder, proprio_vector
 from psto_mj.sim2real.frames import Frame, FrameConfig, FrameStream
-from psto_mj.sim2real.logio import FlightLog, LogFormatError, open_log
+from psto_mj.sim2real.logio import FlightLog, LogFormatError, LogWarning
+from psto_mj.sim2real.ood import BetaProbe, action_flags, summarize
+from psto_mj.sim2real.profiles import PROFILES, Team, TopicProfile, get_profile, parse_log_args, resolve_team
 from psto_mj.tasks.config import ArenaConfig, TaskConfig
-from psto_mj.tasks.lidar import LIDAR_OFFSET, LidarConfig, grid_pattern
+from psto_mj.tasks.lidar import LidarConfig, grid_pattern
 from psto_mj.validation import check_positive, check_vector
 
-__all__ = ["Boundary", "ReplayResult", "boundary_points", "load_policy", "main", "replay_log"]
+__all__ = [
+    "Boundary",
+    "OutOfDistributionWarning",
+    "ReplayResult",
+    "boundary_points",
+    "load_policy",
+    "main",
+    "replay_log",
+]
+
+
+class OutOfDistributionWarning(LogWarning):
+    """Many replayed frames lie outside what the policy saw in training, or its actions saturate."""
+
+
+OOD_WARN_FRACTION = 0.2
+"""Warn when this fraction of a pursuer's valid frames is out of distribution or has a degenerate action."""
 
 FUSIONS = ("kalman", "ideal")
 
@@ -118,8 +149,12 @@ class ReplayResult:
     cloud_age: np.ndarray
     odom_age: np.ndarray
     pursuers: tuple[int, ...]
-    evader: int
+    evader: int | None
+    ood: np.ndarray | None = None
+    saturated: np.ndarray | None = None
+    near_uniform: np.ndarray | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    summary_lines: list[str] = field(default_factory=list)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -131,43 +166,61 @@ class ReplayResult:
         arrays = {k: v for k, v in asdict(self).items() if isinstance(v, np.ndarray)}
         tmp = path.with_name(path.name + ".tmp.npz")
         np.savez(
-            tmp, **arrays, pursuers=np.array(self.pursuers), evader=np.array(self.evader),
-            info=np.array(json.dumps(self.info)),
+            tmp, **arrays, pursuers=np.array(self.pursuers),
+            evader=np.array(-1 if self.evader is None else self.evader), info=np.array(json.dumps(self.info)),
         )  # fmt: skip
         tmp.replace(path)
         return path
 
 
 def replay_log(
-    log: str | Path | FlightLog,
+    log: str | Path | FlightLog | Team | Sequence[str | Path | FlightLog] | Mapping[int, str | Path],
     pursuers: Sequence[int],
-    evader: int,
+    evader: int | None = None,
     policy: Any = None,
     *,
     boundary: Boundary | None = Boundary(),  # noqa: B008 -- frozen, so a shared default is safe
     fusion: str = "kalman",
     predictor: str | None = None,
-    lidar_offset: Sequence[float] = tuple(LIDAR_OFFSET.tolist()),
+    topics: str | Path | TopicProfile = "swarm-lio2-sim",
+    twist_frame: str = "auto",
+    lidar_offset: Sequence[float] | None = None,
+    extrinsics_from_tf: bool = False,
+    align_clocks: bool = False,
     rate_hz: float | None = None,
     evader_range: float = LidarConfig.r_max,
     tracker: TrackerConfig | None = None,
     rrd: str | Path | None = None,
     progress: bool = False,
     strict: bool = False,
+    threads: int | None = 1,
 ) -> ReplayResult:
     """Replay ``log`` for the team ``pursuers`` against ``evader`` (see the module docstring).
 
+    ``log``: one log (path or opened), several (one per drone, in drone-id order), a mapping
+    ``{drone id: log}``, or a resolved :class:`~psto_mj.sim2real.profiles.Team`. ``evader`` None replays
+    without one. ``topics``: a profile name, a YAML file or a :class:`TopicProfile`; ``twist_frame``,
+    ``lidar_offset`` (3 or 6 numbers; None: the profile's default), ``extrinsics_from_tf`` and
+    ``align_clocks`` as the CLI flags (:func:`~psto_mj.sim2real.profiles.resolve_team`).
     ``policy``: a LearnedPolicy (or anything with ``act_arrays``, ``psto`` and ``max_speed``), a policy
     file, or None for :func:`load_policy`'s default. ``predictor``: ``cv`` or ``lstm``; None takes the
     one the policy was trained with when its checkpoint says, else the simulator's default
     (``TaskConfig.predictor``).
     ``rate_hz`` defaults to the policy's rate, 1 / ``policy.psto.step_dt`` (its predictions are in policy
-    steps). ``boundary=None`` injects no wall. Raises LogFormatError for unusable logs, ValueError for
-    bad arguments.
+    steps). ``boundary=None`` injects no wall. ``threads``: torch threads during the replay (None: leave
+    torch's setting). Raises LogFormatError for unusable logs, ValueError for bad arguments.
     """
     if fusion not in FUSIONS:
         raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
-    log = log if isinstance(log, FlightLog) else open_log(log, strict=strict)
+    profile = topics if isinstance(topics, TopicProfile) else get_profile(topics)
+    if isinstance(log, Team):
+        team = log
+    else:
+        logs = [log] if isinstance(log, (str, Path, FlightLog)) else log
+        team = resolve_team(
+            logs, pursuers, evader, profile, twist_frame=twist_frame, lidar_offset=lidar_offset,
+            extrinsics_from_tf=extrinsics_from_tf, align_clocks=align_clocks, strict=strict,
+        )  # fmt: skip
     if policy is None or isinstance(policy, (str, Path)):
         policy = load_policy(policy)
     trained_with = (getattr(policy, "meta", {}).get("task") or {}).get("predictor")
@@ -176,8 +229,8 @@ def replay_log(
     rate_hz = 1.0 / psto_cfg.step_dt if rate_hz is None else float(rate_hz)
     if abs(rate_hz * psto_cfg.step_dt - 1.0) > 1e-9:
         raise ValueError(f"rate_hz={rate_hz} does not match the policy's step_dt={psto_cfg.step_dt} s")
-    cfg = FrameConfig(rate_hz, tuple(float(x) for x in lidar_offset), evader_range)  # type: ignore[arg-type]
-    frames = FrameStream(log, pursuers, evader, cfg, strict=strict)
+    cfg = FrameConfig(rate_hz, evader_range=evader_range)
+    frames = FrameStream(team, pursuers, evader, cfg, strict=strict)
     n, total = len(frames.pursuers), len(frames)
     encoder = IntentEncoder(n, psto_cfg, predictor)
     link = LinkConfig(enabled=fusion == "kalman")
@@ -200,41 +253,93 @@ def replay_log(
         odom_age=np.full(shape, np.inf),
         pursuers=frames.pursuers,
         evader=frames.evader,
+        saturated=np.zeros(shape, bool),
+        near_uniform=np.zeros(shape, bool),
     )
     out.info = {
-        "log": str(log.path),
+        "logs": [str(lg.path) for lg in team.logs],
+        "log": str(team.logs[0].path) if len(team.logs) == 1 else None,
+        "profile": profile.name,
         "policy": str(getattr(policy, "path", None) or "untrained actor, seed 0"),
         "fusion": fusion,
         "predictor": predictor,
         "boundary": asdict(boundary) if boundary else None,
-        "lidar_offset": list(cfg.lidar_offset),
+        "lidar_offset": list(frames.extrinsics[0].translation),
+        "extrinsics": {str(d): e.as_dict() for d, e in zip(frames.pursuers, frames.extrinsics)},
+        "cloud_frames": dict(zip(map(str, frames.pursuers), frames.cloud_frames)),
+        "twist_frames": {str(d): s.twist_frame for d, s in team.sources.items()},
         "rate_hz": rate_hz,
         "replayed": frames.replayed.tolist(),
+        **team.notes,
     }
     viz = None
     if rrd is not None:
         from psto_mj.viz.recording import ReplayRerun
 
         viz = ReplayRerun(rrd, frames.pursuers, frames.evader, psto_cfg, arena)
+    import torch
     from tqdm import tqdm
 
+    torch_threads = torch.get_num_threads()
+    if threads is not None:
+        torch.set_num_threads(int(threads))  # batch-1 inference: more threads only synchronise
+    probe = BetaProbe(policy)
     prev = np.zeros((n, 2))
+    non_finite = 0
     try:
         for frame in tqdm(frames, total=total, desc="replay", unit="frame", disable=not progress):
             row = _step(frame, shift, arena, directions, estimator, encoder, policy, prev, n)
-            psto, proprio, action, command, ok, evader_world, clouds = row
+            psto, proprio, action, command, ok, evader_world, clouds, bad = row
+            beta = probe.params()
             k = frame.index
             out.psto[k, ok], out.proprio[k, ok] = psto[ok], proprio[ok]
             out.action[k, ok], out.command[k, ok] = action[ok], command[ok]
             out.valid[k], out.evader_observed[k] = ok, frame.evader_observed
             out.cloud_age[k], out.odom_age[k] = frame.cloud_age, frame.odom_age
+            sat, uni = action_flags(action, float(policy.max_speed), *(beta or (None, None)))
+            out.saturated[k], out.near_uniform[k] = sat & ok, uni & ok
+            non_finite += int(bad.sum())
             prev = np.where(ok[:, None], command, 0.0)
             if viz is not None:
                 viz.log_frame(frame, shift, clouds, psto, action, ok, evader_world)
     finally:
+        probe.close()
+        torch.set_num_threads(torch_threads)
         if viz is not None:
             viz.close()
+    if non_finite:
+        warnings.warn(
+            LogWarning(f"{non_finite} pursuer-frame(s) gave a non-finite PSTO or action; marked invalid"),
+            stacklevel=2,
+        )
+    _summarize(out, psto_cfg.r_max, probe.available)
     return out
+
+
+def _summarize(out: ReplayResult, r_max: float, beta_known: bool) -> None:
+    """Fill the out-of-distribution flags and summary, and warn for pursuers mostly off-distribution."""
+    summary, lines = summarize(
+        out.psto, out.valid, out.saturated, out.near_uniform, r_max, out.pursuers, beta_known
+    )  # type: ignore[arg-type]
+    out.ood = summary.pop("ood")
+    out.info["summary"] = summary
+    out.summary_lines = lines
+    for d, entry in summary["pursuers"].items():
+        if not entry["valid"]:
+            continue
+        shares = {
+            "PSTO outside the training distribution": entry["ood_frames"] / entry["valid"],
+            "action distribution saturated": entry["saturated_frames"] / entry["valid"],
+            "action distribution near-uniform": entry["near_uniform_frames"] / entry["valid"],
+        }
+        if bad := [f"{what} in {100 * x:.0f} %" for what, x in shares.items() if x >= OOD_WARN_FRACTION]:
+            warnings.warn(
+                OutOfDistributionWarning(
+                    f"pursuer {d}: {', '.join(bad)} of its valid frames: the policy is out of its depth "
+                    f"here; its actions are not what it would do in a scene like its training"
+                ),
+                stacklevel=3,
+            )
 
 
 def _step(
@@ -272,7 +377,11 @@ def _step(
     proprio = proprio_vector(frame.quat, frame.vel, frame.omega, prev)
     action = np.asarray(policy.act_arrays(psto, proprio), np.float64)
     command = clip_speed(action, float(policy.max_speed))
-    return psto, proprio, action, command, frame.replayed & frame.known, evader_world, clouds
+    ok = frame.replayed & frame.known & frame.fresh
+    # Never a non-finite number in a valid row, whatever reached the encoder or the policy.
+    finite = np.isfinite(action).all(axis=1) & np.isfinite(proprio).all(axis=1)
+    finite &= np.isfinite(psto).all(axis=(1, 2, 3))
+    return psto, proprio, action, command, ok & finite, evader_world, clouds, ok & ~finite
 
 
 # ================================================================================================
@@ -292,14 +401,15 @@ def _ids(text: str) -> list[int]:
     return ids
 
 
-def _floats(count: int):
+def _floats(*counts: int):
     def parse(text: str) -> tuple[float, ...]:
         try:
             vals = tuple(float(x) for x in text.split(","))
         except ValueError:
             vals = ()
-        if len(vals) != count or not np.isfinite(vals).all():
-            raise argparse.ArgumentTypeError(f"expected {count} comma-separated numbers, got {text!r}")
+        if len(vals) not in counts or not np.isfinite(vals).all():
+            want = " or ".join(map(str, counts))
+            raise argparse.ArgumentTypeError(f"expected {want} comma-separated numbers, got {text!r}")
         return vals
 
     return parse
@@ -308,11 +418,23 @@ def _floats(count: int):
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m psto_mj.sim2real.replay",
-        description="Replay a flight log through the simulator's PSTO encoder and policy.",
+        description="Replay flight logs through the simulator's PSTO encoder and policy.",
     )
-    p.add_argument("log", help="rosbag2 folder, .mcap file or ROS 1 .bag")
+    p.add_argument(
+        "logs", nargs="*", metavar="LOG",
+        help="rosbag2 folder, .mcap file or ROS 1 .bag; several: one per drone, in drone-id order or as "
+        "ID=PATH (a --topics YAML may give them instead)",
+    )  # fmt: skip
     p.add_argument("--pursuers", type=_ids, required=True, help="pursuer drone ids, e.g. 0,1")
-    p.add_argument("--evader", type=int, required=True, help="evader drone id")
+    p.add_argument("--evader", type=int, default=None, help="evader drone id (default: none, teammates only)")
+    p.add_argument(
+        "--topics", default="swarm-lio2-sim",
+        help=f"topic profile: {', '.join(PROFILES)} (default: swarm-lio2-sim) or a YAML file",
+    )  # fmt: skip
+    p.add_argument(
+        "--twist-frame", choices=("auto", "world", "body"), default="auto",
+        help="frame of the odometry twist (default auto: the profile's)",
+    )  # fmt: skip
     p.add_argument("--policy", default=None, help="policy .pt/.onnx (default: the shipped policy)")
     p.add_argument(
         "--arena-radius", type=float, default=None, help=f"virtual boundary radius, m ({ArenaConfig.radius})"
@@ -327,9 +449,19 @@ def _parser() -> argparse.ArgumentParser:
         help="evader predictor (default: the policy's training one, else the simulator's default)",
     )  # fmt: skip
     p.add_argument(
-        "--lidar-offset", type=_floats(3), default=tuple(LIDAR_OFFSET.tolist()),
-        help="LiDAR origin in the odometry body frame, X,Y,Z m (default: 0,0,0.09)",
+        "--lidar-offset", type=_floats(3, 6), default=None,
+        help="LiDAR pose in the odometry body frame, X,Y,Z m [,ROLL,PITCH,YAW deg] (default: 0,0,0.09 for "
+        "swarm-lio2-sim, else zero with a warning)",
     )  # fmt: skip
+    p.add_argument(
+        "--extrinsics-from-tf", action="store_true", help="read the LiDAR extrinsic from the logs' /tf_static"
+    )
+    p.add_argument(
+        "--align-clocks", action="store_true",
+        help="shift disagreeing clocks: each log's first odometry stamp to the lowest drone id's, and "
+        "receive times onto the header stamps",
+    )  # fmt: skip
+    p.add_argument("--threads", type=int, default=1, help="torch threads for inference (default: 1)")
     p.add_argument("--strict", action="store_true", help="refuse damaged logs and missing pursuers")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -345,8 +477,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.no_boundary and (args.arena_radius is not None or args.arena_center is not None):
         parser.error("--no-boundary excludes --arena-radius and --arena-center")
-    if args.evader in args.pursuers:
+    if args.evader is not None and args.evader in args.pursuers:
         parser.error(f"--evader {args.evader} is also listed in --pursuers")
+    if args.lidar_offset is not None and args.extrinsics_from_tf:
+        parser.error("--lidar-offset and --extrinsics-from-tf exclude each other")
+    if args.threads < 1:
+        parser.error(f"--threads must be >= 1, got {args.threads}")
     shown = warnings.showwarning
     warnings.showwarning = _show_warning  # one line per warning, no source line
     try:
@@ -360,10 +496,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             except ValueError as err:
                 flags = {"radius": "--arena-radius", "center": "--arena-center"}
                 raise ValueError(flag_error(err, "Boundary", flags)) from err
+        profile = get_profile(args.topics)
+        plain, by_id = parse_log_args(args.logs)
+        if not args.logs and not any(e.log for e in profile.drones.values()):
+            parser.error(f"give the LOG(s) (the {profile.describe()} names none)")
         result = replay_log(
-            args.log, args.pursuers, args.evader, args.policy, boundary=boundary, fusion=args.fusion,
-            predictor=args.predictor, lidar_offset=args.lidar_offset, rrd=args.rrd,
-            progress=not args.quiet and sys.stderr.isatty(), strict=args.strict,
+            by_id or plain, args.pursuers, args.evader, args.policy, boundary=boundary, fusion=args.fusion,
+            predictor=args.predictor, topics=profile, twist_frame=args.twist_frame,
+            lidar_offset=args.lidar_offset, extrinsics_from_tf=args.extrinsics_from_tf,
+            align_clocks=args.align_clocks, rrd=args.rrd, progress=not args.quiet and sys.stderr.isatty(),
+            strict=args.strict, threads=args.threads,
         )  # fmt: skip
         result.save(args.out)
     except (LogFormatError, OSError, ValueError) as err:
@@ -376,11 +518,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.showwarning = shown
     ok = result.valid.any(axis=0)
     span = f"{result.t[-1] - result.t[0]:.1f} s" if len(result) else "0 s"
+    evader = (
+        f"evader observed in {int(result.evader_observed.any(axis=1).sum())} frames"
+        if result.evader is not None
+        else "no evader"
+    )
     print(
         f"{args.out}: {len(result)} frames ({span}), pursuers "
-        f"{','.join(str(p) for p, v in zip(result.pursuers, ok) if v)} replayed, evader observed in "
-        f"{int(result.evader_observed.any(axis=1).sum())} frames" + (f", {args.rrd}" if args.rrd else "")
+        f"{','.join(str(p) for p, v in zip(result.pursuers, ok) if v)} replayed, {evader}"
+        + (f", {args.rrd}" if args.rrd else "")
     )
+    print("\n".join(result.summary_lines))
     return 0
 
 

@@ -1,6 +1,7 @@
-"""Flight-log schema: Swarm-LIO2 topic names, message types and the shared rosbags typestore.
+"""Flight-log schema: message types, the default topic names, errors, and the shared rosbags typestore.
 
-Topics for drone id ``i`` (pursuers and evader alike; docs/log_schema.md):
+The default (``swarm-lio2-sim``) topics for drone id ``i`` (pursuers and evader alike; other layouts
+are topic profiles, :mod:`psto_mj.sim2real.profiles`; docs/log_schema.md):
 
 * ``/quad{i}/lidar_slam/odom`` -- ``nav_msgs/msg/Odometry``. ``pose.pose`` is the world-frame pose.
   ``twist.twist.linear`` is the **world-frame** velocity: this is the Swarm-LIO2 convention the
@@ -10,7 +11,8 @@ Topics for drone id ``i`` (pursuers and evader alike; docs/log_schema.md):
 * ``/livox/lidar`` (optional) -- ``livox_ros_driver2/msg/CustomMsg``, raw Livox scan, LiDAR frame.
 
 Reading and writing both go through :func:`make_typestore`, so there is exactly one definition of
-every message type and one CDR serialisation path.
+every message type and one CDR serialisation path; :func:`register_types` adds definitions of message
+types a log uses but does not carry.
 """
 
 from __future__ import annotations
@@ -26,7 +28,13 @@ ODOM_TYPE = "nav_msgs/msg/Odometry"
 CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
 LIVOX_TYPE = "livox_ros_driver2/msg/CustomMsg"
 LIVOX_POINT_TYPE = "livox_ros_driver2/msg/CustomPoint"
+POSE_TYPE = "geometry_msgs/msg/PoseStamped"
+TF_TYPE = "tf2_msgs/msg/TFMessage"
 LIVOX_TOPIC = "/livox/lidar"
+TF_STATIC_TOPIC = "/tf_static"
+SIM_ODOM_TOPIC = "/quad{i}/lidar_slam/odom"
+SIM_CLOUD_TOPIC = "/quad{i}/cloud_registered_body"
+"""The simulated Swarm-LIO2 names (``{i}`` the drone id): the default profile and the recorder's."""
 
 # Definitions as shipped by livox_ros_driver2 (msg/CustomMsg.msg, msg/CustomPoint.msg).
 LIVOX_POINT_MSG = """\
@@ -50,14 +58,24 @@ CustomPoint[] points
 _DRONE_TOPIC = re.compile(r"^/quad(\d+)/")
 
 
+def topic_of(pattern: str, drone_id: int) -> str:
+    """A topic name from a profile pattern: ``{i}`` replaced by the drone id (bare names unchanged)."""
+    return pattern.replace("{i}", str(int(drone_id)))
+
+
+def topic_regex(pattern: str) -> re.Pattern[str]:
+    """A regex matching the names ``pattern`` makes, the drone id as group 1 (when it has ``{i}``)."""
+    return re.compile("^" + re.escape(pattern).replace(re.escape("{i}"), r"(\d+)") + "$")
+
+
 def odom_topic(drone_id: int) -> str:
-    """Odometry topic of drone ``drone_id``."""
-    return f"/quad{int(drone_id)}/lidar_slam/odom"
+    """Odometry topic of drone ``drone_id`` in the default profile."""
+    return topic_of(SIM_ODOM_TOPIC, drone_id)
 
 
 def cloud_topic(drone_id: int) -> str:
-    """Registered body-frame point-cloud topic of drone ``drone_id``."""
-    return f"/quad{int(drone_id)}/cloud_registered_body"
+    """Registered body-frame point-cloud topic of drone ``drone_id`` in the default profile."""
+    return topic_of(SIM_CLOUD_TOPIC, drone_id)
 
 
 def drone_id_of(topic: str) -> int | None:
@@ -73,12 +91,37 @@ def livox_types() -> dict:
     return types
 
 
+_EXTRA_TYPES: dict[str, str] = {}  # msgtype -> .msg text, from register_types
+
+
 @lru_cache(maxsize=1)
 def make_typestore() -> Typestore:
-    """ROS 2 Humble typestore plus the Livox driver types; cached and shared, so never register on it."""
+    """ROS 2 Humble typestore plus the Livox driver types and :func:`register_types`' additions; cached
+    and shared, so never register on it directly."""
     store = get_typestore(Stores.ROS2_HUMBLE)
     store.register(livox_types())
+    for name, text in _EXTRA_TYPES.items():
+        store.register(get_types_from_msg(text, name))
     return store
+
+
+def register_types(definitions: dict[str, str]) -> None:
+    """Add message definitions (``{"pkg/msg/Type": ".msg text"}``) for types a log uses but does not carry
+    (sqlite3 bags of older ROS 2 releases store none). Logs opened afterwards decode them."""
+    for name, text in definitions.items():
+        try:
+            get_types_from_msg(text, name)
+        except Exception as err:  # noqa: BLE001 -- rosbags raises several types for a bad .msg
+            raise ValueError(f"the definition of {name} does not parse: {err}") from err
+    _EXTRA_TYPES.update(definitions)
+    make_typestore.cache_clear()
+
+
+def known_type(msgtype: str, store: Typestore) -> bool:
+    """Whether ``store`` can deserialise ``msgtype`` (``pkg/Type`` and ``pkg/msg/Type`` alike)."""
+    parts = msgtype.split("/")
+    name = f"{parts[0]}/msg/{parts[-1]}" if len(parts) == 2 else msgtype
+    return name in store.types or msgtype in store.types
 
 
 def ros2msg_definition(msgtype: str, store: Typestore | None = None) -> str:
@@ -108,6 +151,22 @@ class LogCorruptionWarning(LogWarning):
 
 class LogStampWarning(LogWarning):
     """Messages were out of header-stamp order or repeated a stamp; they were sorted / dropped."""
+
+
+class LogValueWarning(LogWarning):
+    """Messages with non-finite values or unusable quaternions were dropped; near-unit ones normalised."""
+
+
+class LogClockWarning(LogWarning):
+    """The log's clocks jump or disagree; the text says what was done (segments, re-timed deliveries)."""
+
+
+class UnknownMessageTypeError(LogFormatError):
+    """A topic's message type is neither defined in the log nor known to the type store (not corruption)."""
+
+
+class ClockDisagreementError(LogFormatError):
+    """Logs of one flight (or a log's two clocks) disagree by more than can be a recording delay."""
 
 
 # --- time: one conversion path between float seconds, integer nanoseconds and ROS Time ------------

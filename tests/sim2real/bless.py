@@ -29,7 +29,9 @@ ATOL = {"t": 1e-9, "psto": 1e-5, "proprio": 1e-6, "action": 1e-5}
 """Float tolerances: the encoder's float32 output and the policy's ONNX Runtime arithmetic."""
 
 TEAM = ["--pursuers", "0,1", "--evader", "2"]
-CASES: dict[str, tuple[str, list[str]]] = {  # name -> (log folder in data/, replay flags)
+MOVING = [*TEAM, "--arena-center", "1,-0.5"]
+UAVS = ["uav0", "uav1", "uav2"]
+CASES: dict[str, tuple[str | list[str], list[str]]] = {  # name -> (log(s) in data/, replay flags)
     "sim_episode": ("sim_episode", [*TEAM, "--fusion", "ideal", "--no-boundary"]),
     "sim_episode_wall": ("sim_episode", [*TEAM, "--fusion", "ideal"]),
     "static": ("static", [*TEAM, "--no-boundary"]),
@@ -39,7 +41,19 @@ CASES: dict[str, tuple[str, list[str]]] = {  # name -> (log folder in data/, rep
         "missing_teammate",
         ["--pursuers", "0,1,3", "--evader", "2", "--arena-center", "1,-0.5"],
     ),
-}
+    # The `delays` flight in other topic profiles (scenes.write_profile_logs): per-drone bags with
+    # /tf_static; FAST-LIO body-frame twist with a sqlite3 bag; MARSIM names without an evader; a YAML
+    # profile with a motion-capture evader. All but marsim give the `delays` numbers back.
+    "swarm_lio2": (
+        [f"swarm_lio2/{u}" for u in UAVS], [*MOVING, "--topics", "swarm-lio2", "--extrinsics-from-tf"]
+    ),
+    "fast_lio": (
+        [f"fast_lio/{u}" for u in UAVS], [*MOVING, "--topics", "fast-lio", "--lidar-offset", "0,0,0.09"]
+    ),
+    "marsim": (["marsim/flight"], ["--pursuers", "0,1", "--arena-center", "1,-0.5", "--topics", "marsim",
+                                   "--lidar-offset", "0,0,0.09"]),
+    "mocap_yaml": ([], [*MOVING, "--topics", str(DATA / "mocap_yaml" / "profile.yaml")]),
+}  # fmt: skip
 """Every case pins the ``cv`` predictor (below): retraining the shipped LSTM must not break the goldens,
 as a new shipped policy must not (hence the fixed policy). The LSTM path is tested without a golden."""
 FIXED = ["--predictor", "cv", "--policy", str(DATA / "policy_seed0.onnx")]
@@ -55,7 +69,8 @@ def replay_case(case: str, out: Path, log: Path | None = None, extra: list[str] 
     from psto_mj.sim2real.replay import main
 
     folder, flags = CASES[case]
-    argv = [str(log or DATA / folder), *flags, *FIXED]
+    logs = [log] if log is not None else [DATA / f for f in ([folder] if isinstance(folder, str) else folder)]
+    argv = [*map(str, logs), *flags, *FIXED]
     argv += ["--out", str(out), "--quiet", *extra]
     err = io.StringIO()
     with (

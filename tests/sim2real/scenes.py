@@ -10,6 +10,8 @@
   tracker's max_age), the evader's for 0.8 s, a quarter of pursuer 0's clouds.
 * ``missing_teammate`` -- the same flight replayed as a team 0, 1, 3: drone 1 logged odometry only
   (no cloud), drone 3 logged nothing.
+* ``swarm_lio2``, ``fast_lio``, ``marsim``, ``mocap_yaml`` -- the ``delays`` flight in other topic
+  profiles (:func:`write_profile_logs`).
 
 All are deterministic: ``python tests/sim2real/bless.py --logs`` rewrites them identically.
 """
@@ -217,3 +219,115 @@ def write_all(data: Path = DATA) -> None:
     write_moving(data / "delays", moving_events())
     write_moving(data / "drops", moving_events(drops=True))
     write_moving(data / "missing_teammate", moving_events(missing=True))
+    write_profile_logs(data)
+
+
+# --- the moving scene in other topic profiles ------------------------------------------------------------
+#
+# The `delays` flight written in each profile's names and conventions: replayed with the matching flags
+# it must give the `delays` numbers back (tests/sim2real/test_profiles.py), and each has its own golden.
+#
+# * ``swarm_lio2/uav{0,1,2}`` -- real Swarm-LIO2 drones: one bag per drone, bare topics, world-frame
+#   twist, body-frame clouds, the LiDAR's translation in /tf_static (body ``quad{i}_aft_mapped``).
+# * ``fast_lio/uav{0,1,2}`` -- FAST-LIO style: ``/Odometry`` with a REP-105 body-frame twist,
+#   ``/cloud_registered_body``; ``uav1`` in sqlite3 storage.
+# * ``marsim`` -- one log, ``/quad_{i}/...`` names, world twist, no evader topic.
+# * ``mocap_yaml`` -- a YAML profile (``profile.yaml``) with custom names per drone and the evader as a
+#   motion-capture ``PoseStamped`` in its own log.
+
+MOCAP_TOPIC = "/vrpn_client_node/evader/pose"
+MOCAP_YAML = """\
+# A lab rig: custom odometry names per drone, one log each; the evader from motion capture.
+name: lab-rig
+odom: /state_estimation/odom
+cloud: /lidar/points_body
+twist_frame: world
+lidar_offset: [0.0, 0.0, 0.09]
+drones:
+  0: {log: uav0}
+  1: {log: uav1, odom: /uav1/state_estimation/odom}
+  2: {log: mocap, pose: /vrpn_client_node/evader/pose}
+"""
+
+
+def _profile_writer(path: Path, storage: str = "mcap") -> LogWriter:
+    return LogWriter(path, chunk_size=1 << 14, overwrite=True, storage=storage)
+
+
+def write_profile_flight(
+    folder: Path,
+    logs: dict[int, str] | str,
+    odom: str,
+    cloud: str,
+    *,
+    twist: str = "world",
+    sqlite3: tuple[str, ...] = (),
+    tf: bool = False,
+    evader: str | None = "odom",
+    clock_offset: dict[str, tuple[float, float]] | None = None,
+) -> Path:
+    """The `delays` events in other names: ``logs`` maps drone -> log name (or one name for all);
+    ``odom`` / ``cloud`` are patterns (``{i}``); ``twist`` world or body; ``sqlite3`` the logs stored
+    as sqlite3 (the others MCAP); ``evader`` odom, pose or None; ``clock_offset`` log name -> (added to
+    header stamps, added to receive times), s: a log recorded with a wrong clock."""
+    from psto_mj.sim2real.schema import topic_of
+
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    names = logs if isinstance(logs, dict) else {d: logs for d in (0, 1, 2)}
+    writers = {
+        n: _profile_writer(folder / n, "sqlite3" if n in sqlite3 else "mcap") for n in set(names.values())
+    }
+    t0 = EPOCH + moving_events()[0][1]
+    if tf:
+        for d in (0, 1):
+            tr = [(f"quad{d}_aft_mapped", f"quad{d}_lidar", LIDAR_OFFSET, np.array([1.0, 0, 0, 0]))]
+            writers[names[d]].write_tf_static(t0, tr)
+    for log_time, t_true, kind, d in moving_events():
+        w = writers[names[d]]
+        p, q, v, om = pose(d, t_true)
+        ds, dr = (clock_offset or {}).get(names[d], (0.0, 0.0))
+        t, log_time = t_true + ds, log_time + dr
+        if kind == "cloud":
+            pts = pillar_cloud(p, q)
+            w.write_cloud(d, EPOCH + t, pts + LIDAR_OFFSET, EPOCH + log_time, cloud_fields(pts),
+                          topic=topic_of(cloud, d), frame_id=f"quad{d}_aft_mapped")  # fmt: skip
+        elif d == 2 and evader == "pose":
+            w.write_pose(MOCAP_TOPIC, EPOCH + t, p, q, EPOCH + log_time)
+        elif d != 2 or evader == "odom":
+            vel = quat_to_mat(q).T @ v if twist == "body" else v
+            w.write_odometry(d, EPOCH + t, p, q, vel, om, log_time=EPOCH + log_time,
+                             topic=topic_of(odom, d), child_frame_id=f"quad{d}_aft_mapped")  # fmt: skip
+    for w in writers.values():
+        w.close()
+    return folder
+
+
+def write_profile_logs(data: Path = DATA) -> None:
+    """The four profile cases (see above)."""
+    per_drone = {0: "uav0", 1: "uav1", 2: "uav2"}
+    write_profile_flight(
+        data / "swarm_lio2", per_drone, "/lidar_slam/odom", "/cloud_registered_body", tf=True
+    )
+    write_profile_flight(
+        data / "fast_lio", per_drone, "/Odometry", "/cloud_registered_body", twist="body", sqlite3=("uav1",)
+    )
+    write_profile_flight(
+        data / "marsim", "flight", "/quad_{i}/lidar_slam/odom", "/quad_{i}/cloud_registered_body", evader=None
+    )
+    folder = data / "mocap_yaml"
+    # drone 1 has its own odometry name (the YAML says so); the others take the profile's default
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    tmp = write_profile_flight(
+        folder / "_parts", {0: "uav0", 1: "uav1", 2: "mocap"}, "/state_estimation/odom", "/lidar/points_body",
+        evader="pose",
+    )  # fmt: skip
+    for name in ("uav0", "mocap"):
+        shutil.move(str(tmp / name), folder / name)
+    shutil.rmtree(tmp)
+    write_profile_flight(folder / "_d1", {0: "x", 1: "uav1", 2: "x"}, "/uav1/state_estimation/odom",
+                         "/lidar/points_body", evader=None)  # fmt: skip
+    shutil.move(str(folder / "_d1" / "uav1"), folder / "uav1")
+    shutil.rmtree(folder / "_d1")
+    (folder / "profile.yaml").write_text(MOCAP_YAML)

@@ -430,7 +430,8 @@ def test_unsorted_and_duplicate_stamps_are_repaired(tmp_path):
     with LogWriter(tmp_path / "s") as w:
         for i, t in enumerate(stamps):
             w.write_odometry(0, t, [i, 0, 0], [1, 0, 0, 0], [0, 0, 0], log_time=2 + i * 0.01)
-            w.write_cloud(0, t, np.full((3, 3), i, np.float32), log_time=2 + i * 0.01)
+            # i + 1: an all-zero point is a no-return and is dropped
+            w.write_cloud(0, t, np.full((3, 3), i + 1, np.float32), log_time=2 + i * 0.01)
     log = open_log(tmp_path / "s")
     with pytest.warns(LogStampWarning, match=r"2 message\(s\) arrived out of .* and 2 repeated"):
         o = log.odometry(0)
@@ -439,7 +440,7 @@ def test_unsorted_and_duplicate_stamps_are_repaired(tmp_path):
     assert np.all(np.diff(o.log_time) != 0)
     with pytest.warns(LogStampWarning):
         stream = log.clouds(0)
-    assert [int(p[0, 0]) for _, p in stream] == [0, 1, 3, 2, 4, 7]
+    assert [int(p[0, 0]) - 1 for _, p in stream] == [0, 1, 3, 2, 4, 7]
     np.testing.assert_allclose(stream.t, o.t)
 
 

@@ -135,10 +135,12 @@ def test_lstm_predictor_and_default_policy(monkeypatch):
     assert lstm.info["predictor"] == "lstm" and np.isfinite(lstm.psto).all()
     assert not np.array_equal(cv.psto[:, :, 1], lstm.psto[:, :, 1])
     np.testing.assert_array_equal(cv.psto[:, :, 0], lstm.psto[:, :, 0])
-    monkeypatch.setattr(learned, "shipped_policy_path", lambda: Path("/nonexistent/psto_policy.pt"))
+    monkeypatch.setattr(
+        learned, "shipped_policy_path", lambda name="psto": Path("/nonexistent/psto_policy.pt")
+    )
     with pytest.warns(UserWarning, match="untrained"):
         assert load_policy().path is None
-    monkeypatch.setattr(learned, "shipped_policy_path", lambda: scenes.POLICY)
+    monkeypatch.setattr(learned, "shipped_policy_path", lambda name="psto": scenes.POLICY)
     assert load_policy().path == scenes.POLICY
 
 

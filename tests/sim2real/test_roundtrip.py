@@ -119,3 +119,61 @@ def test_lossy_link_recording_warns(tmp_path):
         warnings.simplefilter("ignore")
         replayed = replay_log(tmp_path / "lossy", [0, 1], 2, scenes.POLICY)
     assert len(replayed) == 4 and replayed.valid.all()
+
+
+# --- real-drone layout: one bare-topic bag per drone, body-frame twist, a rotated LiDAR in /tf_static ---
+
+LIDAR_ROTATION = (10.0, -25.0, 40.0)  # roll, pitch, yaw in degrees: a LiDAR mounted tilted and turned
+
+
+def test_round_trip_through_per_drone_bags_with_body_twist_and_a_rotated_lidar(tmp_path):
+    """Write the simulated episode as real Swarm-LIO2 drones would (one bag per drone, bare topics), with
+    a REP-105 body-frame twist and clouds in a rotated LiDAR frame whose extrinsic is in /tf_static;
+    replay with --twist-frame body --extrinsics-from-tf: the simulation's own PSTO and actions come back."""
+    from psto_mj.geometry import quat_to_mat, rpy_quat
+    from psto_mj.sim2real.logio import LogWriter
+    from psto_mj.tasks.lidar import LIDAR_OFFSET
+
+    rot_q = rpy_quat(*np.radians(LIDAR_ROTATION))
+    rot = quat_to_mat(rot_q)
+    writers = {d: LogWriter(tmp_path / f"uav{d}", chunk_size=1 << 16) for d in (0, 1, 2)}
+    for d in (0, 1):
+        writers[d].write_tf_static(0.0, [(f"quad{d}_aft_mapped", f"quad{d}_livox", LIDAR_OFFSET, rot_q)])
+
+    def on_step(env, ts, action) -> None:
+        task = env.task
+        t, state = task.step_count * task.config.control_dt, task.state
+
+        def odom(d: int) -> None:
+            v_body = quat_to_mat(state.quat[d]).T @ state.vel[d]  # REP-105: twist in child_frame_id
+            body = f"quad{d}_aft_mapped"
+            w = writers[d]
+            w.write_odometry(d, t, state.pos[d], state.quat[d], v_body, state.omega[d],
+                             topic="/lidar_slam/odom", child_frame_id=body)  # fmt: skip
+
+        for d in (0, 1):
+            odom(d)
+            # Sensor-frame points (body axes at the LiDAR) seen from the rotated LiDAR: R^T p.
+            lidar = (task.perception.clouds[d].astype(np.float64) @ rot).astype(np.float32)
+            writers[d].write_cloud(d, t, lidar, topic="/cloud_registered_body", frame_id=f"quad{d}_livox")
+        if np.asarray(task.perception.evader_observed).any():
+            odom(2)
+
+    env = make_env(2, 3, 1.2, seed=3, **{"link.enabled": False, "episode_steps": STEPS})
+    rec = record_episode(env, LearnedPolicy(scenes.POLICY), tmp_path / "sim", seed=3, callback=on_step)
+    for w in writers.values():
+        w.close()
+    logs = [tmp_path / f"uav{d}" for d in (0, 1, 2)]
+    replayed = replay_log(
+        logs, [0, 1], 2, scenes.POLICY, boundary=None, fusion="ideal", topics="swarm-lio2",
+        twist_frame="body", extrinsics_from_tf=True,
+    )  # fmt: skip
+    assert replayed.info["cloud_frames"] == {"0": "lidar", "1": "lidar"}
+    np.testing.assert_allclose(replayed.info["extrinsics"]["0"]["rotation"], rot_q, atol=1e-12)
+    t = len(rec.t)
+    assert len(replayed) == t and replayed.valid.all()
+    np.testing.assert_allclose(replayed.psto[:, :, 0], rec.psto[:, :, 0], atol=2e-5, rtol=0)  # float32 R R^T
+    np.testing.assert_allclose(replayed.psto[:, :, 1], rec.psto[:, :, 1], atol=1e-6, rtol=0)
+    np.testing.assert_allclose(replayed.proprio, rec.proprio, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(replayed.action[: t - 1], rec.action, atol=1e-5, rtol=0)
+    np.testing.assert_array_equal(replayed.evader_observed.any(axis=1), rec.evader_observed.any(axis=1))
