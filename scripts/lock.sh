@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Regenerate requirements.lock, the exact package set the tests pass with, from pyproject.toml.
+# Regenerate requirements.lock, the exact package set the tests pass with, from pyproject.toml
+# (its extras dev and ray included: the suite runs the Ray backend).
 #   bash scripts/lock.sh            -> requirements.lock (commit it with the change that needs it)
 # The torch pin is the CPU wheel (scripts/torch-cpu.txt); uv finds it where pip's
 # find-links points (PIP_FIND_LINKS), or in PyTorch's CPU wheel index.
@@ -14,7 +15,7 @@ if ! command -v uv >/dev/null || [ "$(uv --version | cut -d' ' -f2)" != "$UV_VER
 fi
 links=()
 for dir in ${PIP_FIND_LINKS:-}; do links+=(--find-links "$dir"); done
-uv pip compile pyproject.toml --extra dev --python-version 3.11 "${links[@]}" \
+uv pip compile pyproject.toml --extra dev --extra ray --python-version 3.11 "${links[@]}" \
   --constraints scripts/torch-cpu.txt --no-emit-find-links \
   --custom-compile-command "bash scripts/lock.sh" -o requirements.lock
 echo "[lock] requirements.lock: $(grep -c '==' requirements.lock) packages"

@@ -27,7 +27,7 @@ python -m pip install -q --upgrade pip
 if [ "${PSTO_UNLOCKED:-0}" = 1 ]; then
   echo "[setup] PSTO_UNLOCKED=1: newest releases within pyproject.toml's ranges (not the tested set)"
   # Everything upgraded but torch, held at its CPU build (scripts/torch-cpu.txt).
-  python -m pip install -q --upgrade --upgrade-strategy eager -c scripts/torch-cpu.txt -e ".[dev]"
+  python -m pip install -q --upgrade --upgrade-strategy eager -c scripts/torch-cpu.txt -e ".[dev,ray]"
 else
   # requirements.lock pins every package the tests passed with (torch's CPU wheel included);
   # regenerate it with scripts/lock.sh.

@@ -16,7 +16,7 @@ bash scripts/setup.sh
 ruff check .
 ruff format --check .
 set +e
-python -m pytest -n "${PYTEST_WORKERS:-auto}" --durations=15 "$@"
+python -m pytest -n "${PYTEST_WORKERS:-auto}" --dist loadgroup --durations=15 "$@"
 status=$?
 set -e
 if [ "$status" = 5 ]; then  # pytest: no tests collected

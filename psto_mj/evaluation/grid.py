@@ -19,7 +19,7 @@ import numpy as np
 
 from psto_mj.evaluation.metrics import ConditionMetrics, aggregate
 from psto_mj.evaluation.paper import paper_value
-from psto_mj.evaluation.parallel import EnvCache, map_jobs, single_threaded_torch
+from psto_mj.evaluation.parallel import LOCAL, Backend, EnvCache, map_jobs, single_threaded_torch
 
 CHUNK = 5
 """Episodes per job sent to a worker: small enough to balance the load and show progress."""
@@ -128,15 +128,16 @@ def run_grid(
     conditions: Sequence[Condition],
     episodes: int,
     base_seed: int = 0,
-    workers: int = 1,
+    workers: int | None = 1,
     overrides: dict[str, Any] | None = None,
     progress: bool = False,
+    backend: Backend = LOCAL,
 ) -> list[EpisodeRecord]:
     """Run every controller ``episodes`` times in every condition; the records in grid order.
 
-    ``workers == 1`` runs in this process; more start "spawn" processes
-    (:func:`psto_mj.evaluation.parallel.map_jobs`). The order of the result never depends on
-    which worker finished first.
+    ``workers == 1`` runs in this process; more start "spawn" processes, and a Ray ``backend``
+    sends the jobs to Ray workers (:func:`psto_mj.evaluation.parallel.map_jobs`). The order of
+    the result never depends on which worker finished first, nor does any record.
     """
     from tqdm import tqdm
 
@@ -158,7 +159,7 @@ def run_grid(
     records: list[EpisodeRecord] = []
     try:
         # As they finish, so that the bar moves; the records are sorted below.
-        for out in map_jobs(_run_job, jobs, workers, initializer=init, ordered=False):
+        for out in map_jobs(_run_job, jobs, workers, initializer=init, ordered=False, backend=backend):
             records += out
             bar.update(len(out))
     finally:

@@ -118,6 +118,14 @@ def _agreement(spec: ControllerSpec, conds: Sequence[Condition], metrics: Metric
     )
 
 
+def _workers(run: dict[str, Any]) -> str:
+    """The run's workers and, on Ray, the backend (run.json before --backend has none: local)."""
+    if run.get("backend", "local") != "ray":
+        return str(run["workers"])
+    workers = run["workers"] or "the cluster's CPUs"  # --workers left out: as many as it has
+    return f"{workers} (ray)"
+
+
 def _settings(run: dict[str, Any], specs: Sequence[ControllerSpec], conds: Sequence[Condition]) -> list[str]:
     """The table of the run's settings."""
     steps, wall = run["episode_steps"], run["wall_s"]
@@ -129,7 +137,7 @@ def _settings(run: dict[str, Any], specs: Sequence[ControllerSpec], conds: Seque
         ("episodes per condition, seed", f"{run['episodes']}, {run['seed']}"),
         ("time limit", f"{steps} policy steps ({steps * run['control_dt']:g} s)"),
         ("task overrides", ", ".join(f"{k}={v}" for k, v in run["overrides"].items()) or "none"),
-        ("workers, wall-clock", f"{run['workers']}, {wall:.0f} s ({run['episodes_per_s']:.2f} episodes/s)"),
+        ("workers, wall-clock", f"{_workers(run)}, {wall:.0f} s ({run['episodes_per_s']:.2f} episodes/s)"),
         ("psto_mj version", run["version"]),
     ]
     return _table(["setting", "value"], settings)
@@ -253,9 +261,10 @@ def run_metadata(
     seed: int,
     overrides: dict[str, Any],
     compare: bool,
-    workers: int,
+    workers: int | None,
     wall_s: float,
     n_records: int,
+    backend: str = "local",
 ) -> dict[str, Any]:
     """``run.json``: what the report needs besides the episodes (settings, timing, version)."""
     from psto_mj.tasks import make_config
@@ -272,6 +281,7 @@ def run_metadata(
         "episode_steps": cfg.episode_steps,
         "control_dt": cfg.control_dt,
         "workers": workers,
+        "backend": backend,
         "wall_s": wall_s,
         "episodes_per_s": n_records / wall_s,
         "version": version(),

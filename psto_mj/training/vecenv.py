@@ -10,16 +10,19 @@ gets the world's shared reward. ``step`` resets finished worlds itself; ``extras
 ``time_outs`` (episodes cut by the time limit, bootstrapped by PPO) and ``log`` (outcome rates,
 capture time, reward terms of the episodes that finished, and the curriculum stage).
 
-Worlds live in worker processes (``num_workers``; 0 runs them in this process), each stepping
-its share of worlds in turn; actions go out and observations come back through pipes.
+Worlds live in ``num_workers`` simulation workers (0 runs them in this process), each stepping
+its share of worlds in turn (:mod:`psto_mj.training.workers`): processes of this machine, whose
+actions and observations go through pipes, or with a Ray ``backend`` actors on a cluster. Same
+seed and worker count, same worlds, same numbers, on either backend. A worker that dies is
+replaced with a warning: its worlds start new episodes (their rows end as time-outs, so PPO
+bootstraps them) and the run goes on.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
+import contextlib
 import os
-import traceback
-from dataclasses import dataclass
+import warnings
 from typing import Any
 
 import numpy as np
@@ -27,104 +30,12 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from psto_mj.training.curriculum import Curriculum, Stage
+from psto_mj.evaluation.parallel import LOCAL, Backend
+from psto_mj.training.curriculum import Curriculum
+from psto_mj.training.workers import WorkerDied, WorkerHandle, WorldSpec, start_worker
 
-
-@dataclass
-class _WorldSpec:
-    seed: int
-    team: int
-
-
-class _Worlds:
-    """A block of worlds stepped sequentially (inside a worker process or in-process)."""
-
-    def __init__(self, specs: list[_WorldSpec], overrides: dict[str, Any]) -> None:
-        from psto_mj.tasks import make_env  # workers import MuJoCo, not the training stack
-
-        self.envs, self.rngs = [], []
-        for spec in specs:
-            self.envs.append(make_env(num_pursuers=spec.team, seed=spec.seed, **overrides))
-            self.rngs.append(np.random.default_rng(spec.seed + 7919))
-        self.team = specs[0].team if specs else 0
-        self.timesteps = []
-        self.returns = np.zeros(len(self.envs))
-
-    def reset(self, stage: Stage) -> dict[str, np.ndarray]:
-        self.timesteps = [self._reset(i, stage) for i in range(len(self.envs))]
-        self.returns[:] = 0.0
-        return self._stack(self.timesteps)
-
-    def _reset(self, i: int, stage: Stage):
-        env = self.envs[i]
-        env.task.configure_episodes(**stage.sample(self.rngs[i]))
-        return env.reset()
-
-    def step(self, actions: np.ndarray, stage: Stage) -> tuple[dict[str, np.ndarray], list[dict]]:
-        n = self.team
-        rewards = np.zeros(len(self.envs), np.float32)
-        dones = np.zeros(len(self.envs), bool)
-        timeouts = np.zeros(len(self.envs), bool)
-        finished = []
-        for i, env in enumerate(self.envs):
-            ts = env.step(actions[i * n : (i + 1) * n])
-            rewards[i] = ts.reward
-            self.returns[i] += ts.reward
-            if ts.last():
-                task = env.task
-                dones[i] = True
-                timeouts[i] = task.outcome == "timeout"
-                finished.append(
-                    {
-                        "outcome": task.outcome,
-                        "steps": task.step_count,
-                        "return": float(self.returns[i]),
-                        **task.episode_terms,
-                    }
-                )
-                self.returns[i] = 0.0
-                ts = self._reset(i, stage)
-            self.timesteps[i] = ts
-        out = self._stack(self.timesteps)
-        out.update(reward=rewards, done=dones, timeout=timeouts)
-        return out, finished
-
-    @staticmethod
-    def _stack(timesteps) -> dict[str, np.ndarray]:
-        obs = [ts.observation for ts in timesteps]
-        return {
-            "psto": np.concatenate([o["psto"] for o in obs]),
-            "proprio": np.concatenate([o["proprio"] for o in obs]),
-            "critic": np.concatenate([o["global_state"] for o in obs]),
-        }
-
-    def close(self) -> None:
-        for env in self.envs:
-            env.close()
-
-
-def _worker(conn, overrides: dict[str, Any]) -> None:
-    torch.set_num_threads(1)
-    worlds = None
-    try:
-        while True:
-            cmd, payload = conn.recv()
-            if cmd == "build":
-                if worlds is not None:
-                    worlds.close()
-                specs, stage = payload
-                worlds = _Worlds(specs, overrides)
-                conn.send(("ok", worlds.reset(stage)))
-            elif cmd == "step":
-                actions, stage = payload
-                conn.send(("ok", worlds.step(actions, stage)))
-            elif cmd == "close":
-                if worlds is not None:
-                    worlds.close()
-                conn.send(("ok", None))
-                return
-    except Exception:  # report, so the trainer fails with the worker's traceback
-        conn.send(("error", traceback.format_exc()))
+MAX_RESTARTS = 8
+"""Workers replaced in one run before it fails instead (a crash that repeats is not a fault)."""
 
 
 class PursuitVecEnv(VecEnv):
@@ -134,9 +45,11 @@ class PursuitVecEnv(VecEnv):
         num_envs: rows (worlds x pursuers); must be divisible by every team size of the curriculum.
         curriculum: stages and their bookkeeping (its state is checkpointed by the trainer).
         overrides: TaskConfig overrides for every world (e.g. randomisation on).
-        num_workers: worker processes (0: in this process).
+        num_workers: simulation workers (0: in this process).
         seed: base seed; world ``k`` of a build gets its own seed from it.
         max_episode_steps: the task's time limit in policy steps (for rsl-rl bookkeeping).
+        backend: where the workers run (local processes, or Ray actors; a local Ray instance of
+            ``num_workers`` CPUs is started if this process holds none, and stopped by :meth:`close`).
     """
 
     def __init__(
@@ -147,6 +60,7 @@ class PursuitVecEnv(VecEnv):
         num_workers: int = 2,
         seed: int = 0,
         max_episode_steps: int = 300,
+        backend: Backend = LOCAL,
     ) -> None:
         lcm = int(np.lcm.reduce(curriculum.team_sizes))
         if num_envs < 1 or num_envs % lcm:
@@ -167,17 +81,70 @@ class PursuitVecEnv(VecEnv):
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
         self._finished: list[dict] = []
         self._builds = 0
-        self._workers: list[tuple[Any, Any]] = []
-        self._local: _Worlds | None = None
+        self.restarts = 0
         self.num_workers = num_workers
-        if num_workers > 0:
-            ctx = mp.get_context("spawn")
-            for _ in range(num_workers):
-                parent, child = ctx.Pipe()
-                proc = ctx.Process(target=_worker, args=(child, self.overrides), daemon=True)
-                proc.start()
-                self._workers.append((parent, proc))
-        self._build()
+        self.backend = backend
+        self._session = contextlib.ExitStack()
+        self._workers: list[WorkerHandle] = []
+        try:
+            if backend.is_ray and num_workers > 0:
+                from psto_mj.evaluation.cluster import session
+
+                self._session.enter_context(session(backend.address, num_workers))
+            self._workers = [self._start() for _ in range(max(1, num_workers))]
+            self._build()
+        except BaseException:
+            self.close()
+            raise
+
+    # ---------------------------------------------------------------- workers
+    def _start(self) -> WorkerHandle:
+        return start_worker(self.backend, self.overrides, in_process=self.num_workers == 0)
+
+    def _specs(self, worlds: np.ndarray) -> list[WorldSpec]:
+        """The specs of ``worlds`` (indices) for a new build: every build gets new seeds."""
+        build = self._builds
+        self._builds += 1
+        return [
+            WorldSpec(seed=(self.seed * 1_000_003 + build * 10_007 + int(w)) % 2**31, team=self.team)
+            for w in worlds
+        ]
+
+    def _gather(self, cmd: str, payloads: list[Any]) -> tuple[list[Any], list[int]]:
+        """Send every worker its payload and collect the replies, in worker order; and the
+        workers that died meanwhile, replaced (their reply: their new worlds' observations)."""
+        for worker, payload in zip(self._workers, payloads):
+            worker.submit(cmd, payload)
+        replies, restarted = [], []
+        for k, worker in enumerate(self._workers):
+            try:
+                replies.append(worker.result())
+            except WorkerDied as err:
+                replies.append(self._restart(k, err))
+                restarted.append(k)
+        return replies, restarted
+
+    def _restart(self, k: int, err: WorkerDied) -> dict[str, np.ndarray]:
+        """Replace dead worker ``k``: a new one with new worlds in its place, reset."""
+        self.restarts += 1
+        if self.restarts > MAX_RESTARTS:
+            raise RuntimeError(f"simulation workers died {self.restarts} times; the last: {err}") from err
+        idx = self._chunks[k]
+        warnings.warn(
+            f"simulation worker {k} died ({err}): restarted it; its {len(idx)} worlds start new "
+            "episodes (the ones in progress are lost, their rows end as time-outs)",
+            RuntimeWarning,
+            stacklevel=4,
+        )
+        with contextlib.suppress(Exception):
+            self._workers[k].close()
+        self._workers[k] = worker = self._start()
+        worker.submit("build", (self._specs(idx), self.curriculum.current))
+        try:
+            return worker.result()
+        except WorkerDied as again:  # dying while it builds: not a passing fault
+            message = f"a restarted simulation worker died while building its worlds: {again}"
+            raise RuntimeError(message) from again
 
     # ---------------------------------------------------------------- building
     def _build(self) -> None:
@@ -185,32 +152,15 @@ class PursuitVecEnv(VecEnv):
         stage = self.curriculum.current
         self.team = stage.team_size
         self.num_worlds = self.num_envs // self.team
-        specs = [
-            _WorldSpec(seed=(self.seed * 1_000_003 + self._builds * 10_007 + w) % 2**31, team=self.team)
-            for w in range(self.num_worlds)
-        ]
-        self._builds += 1
-        if self._workers:
-            chunks = np.array_split(np.arange(self.num_worlds), len(self._workers))
-            self._chunks = [c for c in chunks]
-            for (conn, _), idx in zip(self._workers, self._chunks):
-                conn.send(("build", ([specs[i] for i in idx], stage)))
-            parts = [self._receive(conn) for conn, _ in self._workers]
-        else:
-            if self._local is not None:
-                self._local.close()
-            self._chunks = [np.arange(self.num_worlds)]
-            self._local = _Worlds(specs, self.overrides)
-            parts = [self._local.reset(stage)]
+        specs = self._specs(np.arange(self.num_worlds))
+        self._chunks = np.array_split(np.arange(self.num_worlds), len(self._workers))
+        parts, _ = self._gather("build", [([specs[i] for i in idx], stage) for idx in self._chunks])
         self._obs = self._to_tensordict(parts)
         self.episode_length_buf.zero_()
 
-    @staticmethod
-    def _receive(conn):
-        status, payload = conn.recv()
-        if status == "error":
-            raise RuntimeError(f"a simulation worker failed:\n{payload}")
-        return payload
+    def worker_pids(self) -> list[int]:
+        """The simulation workers' process ids (this process's for ``num_workers=0``)."""
+        return [w.pid for w in self._workers]
 
     def _to_tensordict(self, parts: list[dict[str, np.ndarray]]) -> TensorDict:
         cat = {k: np.concatenate([p[k] for p in parts]) for k in ("psto", "proprio", "critic")}
@@ -224,12 +174,21 @@ class PursuitVecEnv(VecEnv):
         acts = actions.detach().cpu().numpy().astype(np.float64)
         stage = self.curriculum.current
         n = self.team
-        if self._workers:
-            for (conn, _), idx in zip(self._workers, self._chunks):
-                conn.send(("step", (acts[idx[0] * n : (idx[-1] + 1) * n] if len(idx) else acts[:0], stage)))
-            results = [self._receive(conn) for conn, _ in self._workers]
-        else:
-            results = [self._local.step(acts, stage)]
+        payloads = [
+            (acts[idx[0] * n : (idx[-1] + 1) * n] if len(idx) else acts[:0], stage) for idx in self._chunks
+        ]
+        results, restarted = self._gather("step", payloads)
+        for k in restarted:  # fresh worlds: no reward, and their rows' episodes end here
+            worlds = len(self._chunks[k])
+            results[k] = (
+                {
+                    **results[k],
+                    "reward": np.zeros(worlds, np.float32),
+                    "done": np.ones(worlds, bool),
+                    "timeout": np.ones(worlds, bool),
+                },
+                [],
+            )
         parts = [r[0] for r in results]
         finished = [ep for r in results for ep in r[1]]
         obs = self._to_tensordict(parts)
@@ -240,6 +199,8 @@ class PursuitVecEnv(VecEnv):
         self.episode_length_buf += 1
         self.episode_length_buf[dones] = 0
         extras: dict[str, Any] = {"time_outs": time_outs, "log": self._episode_log(finished)}
+        if restarted:
+            extras["log"]["Workers/restarts"] = torch.tensor([float(self.restarts)])
         self._finished += finished
 
         if finished and self.curriculum.record([ep["outcome"] == "capture" for ep in finished]):
@@ -279,19 +240,10 @@ class PursuitVecEnv(VecEnv):
         return log
 
     def close(self) -> None:
-        for conn, proc in self._workers:
-            try:
-                conn.send(("close", None))
-                conn.recv()
-            except (BrokenPipeError, EOFError):
-                pass
-            proc.join(timeout=5)
-            if proc.is_alive():
-                proc.terminate()
+        for worker in self._workers:
+            worker.close()
         self._workers = []
-        if self._local is not None:
-            self._local.close()
-            self._local = None
+        self._session.close()  # a Ray instance this env started stops here
 
 
 def default_num_workers() -> int:
