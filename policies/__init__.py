@@ -8,22 +8,26 @@ from psto_mj.policies.base import Controller
 from psto_mj.policies.heuristics import HEURISTICS
 
 LEARNED_NAME = "psto"
+TEACHER_NAME = "teacher"
+"""The shipped privileged-state teacher (acts on exact states of every entity)."""
 
 
 def controller_names() -> list[str]:
     """Names :func:`make_controller` accepts besides file paths."""
-    return [*sorted(HEURISTICS), LEARNED_NAME]
+    return [*sorted(HEURISTICS), LEARNED_NAME, TEACHER_NAME]
 
 
 def controller_help() -> str:
     """One line for ``--controller`` flags."""
     return (
-        f"controller: {', '.join(controller_names())} (the shipped policy), or a .pt checkpoint / .onnx file"
+        f"controller: {', '.join(controller_names())} (the shipped PSTO policy and its privileged-state "
+        "teacher), or a .pt checkpoint / .onnx file"
     )
 
 
 def make_controller(name: str | Path) -> Controller:
-    """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``, ``psto``) or a policy path."""
+    """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``, ``psto``, ``teacher``) or
+    a policy path."""
     key = str(name)
     if key.lower() in HEURISTICS:
         return HEURISTICS[key.lower()]()
@@ -31,6 +35,10 @@ def make_controller(name: str | Path) -> Controller:
 
     if key.lower() == LEARNED_NAME:
         return LearnedPolicy()
+    if key.lower() == TEACHER_NAME:
+        policy = LearnedPolicy(shipped=TEACHER_NAME)
+        policy.name = TEACHER_NAME
+        return policy
     path = Path(key).expanduser()
     if path.suffix.lower() in (".pt", ".onnx") or path.exists():
         if not path.is_file():

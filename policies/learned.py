@@ -32,6 +32,8 @@ from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError, libra
 CHECKPOINT_FORMAT = "psto_mj.checkpoint"
 ONNX_METADATA_KEY = "psto_mj"
 SHIPPED_POLICY = "psto_policy.pt"
+SHIPPED_POLICIES = {"psto": SHIPPED_POLICY, "teacher": "teacher_policy.pt"}
+"""Named policies that ship in ``psto_mj/data``: the PSTO student and the privileged-state teacher."""
 DEFAULT_ACTOR_CFG: dict[str, Any] = {
     "hidden_dims": [256, 128],
     "activation": "elu",
@@ -158,9 +160,9 @@ def read_checkpoint(
     return data
 
 
-def shipped_policy_path() -> Path:
-    """Where the trained policy that ships with the package lives."""
-    return Path(str(resources.files("psto_mj") / "data" / SHIPPED_POLICY))
+def shipped_policy_path(name: str = "psto") -> Path:
+    """Where a policy that ships with the package lives (``name``: a key of SHIPPED_POLICIES)."""
+    return Path(str(resources.files("psto_mj") / "data" / SHIPPED_POLICIES[name]))
 
 
 class LearnedPolicy(Controller):
@@ -168,12 +170,13 @@ class LearnedPolicy(Controller):
 
     Args:
         path: a checkpoint (``.pt``) or ONNX file; ``None`` loads the policy shipped with the package.
+        shipped: which shipped policy ``path=None`` loads (``psto`` or ``teacher``).
     """
 
     name = "psto"
 
-    def __init__(self, path: str | Path | None = None) -> None:
-        self.path = Path(path) if path is not None else shipped_policy_path()
+    def __init__(self, path: str | Path | None = None, shipped: str = "psto") -> None:
+        self.path = Path(path) if path is not None else shipped_policy_path(shipped)
         if not self.path.is_file():
             hint = " (no trained policy ships with this build; train one with python -m psto_mj.train)"
             raise FileNotFoundError(

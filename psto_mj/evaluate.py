@@ -7,8 +7,10 @@ labelled reference columns), ``success_rate.png`` and ``capture_time.png``, and
 
 An episode's seed depends only on (speed, obstacles, team size, episode index, --seed), so
 every controller meets the same initial layouts (a paired comparison) and results.csv is
-the same byte for byte whatever --workers is. A worker builds one environment per condition
-and reseeds it per episode: compiling the MuJoCo model costs about as much as an episode.
+the same byte for byte whatever --workers and --backend are (--backend ray: the episodes run
+as Ray tasks on a cluster, --ray-address, or on a local Ray instance). A worker builds one
+environment per condition and reseeds it per episode: compiling the MuJoCo model costs about
+as much as an episode.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from psto_mj.cli import fail, flag_error, parse_assignments
+from psto_mj.evaluation.cluster import require_ray
 from psto_mj.evaluation.grid import (
     Condition,
     ControllerSpec,
@@ -34,6 +37,7 @@ from psto_mj.evaluation.grid import (
     summarize,
 )
 from psto_mj.evaluation.paper import paper_column
+from psto_mj.evaluation.parallel import BACKENDS, Backend
 from psto_mj.evaluation.plots import write_plots
 from psto_mj.evaluation.report import (
     CSV_COLUMNS,
@@ -114,7 +118,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--episodes", type=int, default=150, help="episodes per condition, >= 1 (default: 150)")
     p.add_argument(
-        "--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)"
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes (default: this machine's cores; with --backend ray, the cluster's CPUs)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="where the workers run: processes on this machine, or Ray tasks (pip install "
+        "psto_mj[ray]); the results are the same (default: %(default)s)",
+    )
+    p.add_argument(
+        "--ray-address",
+        metavar="HOST:PORT",
+        help="with --backend ray: the cluster's head (ray start --head), or auto "
+        "(default: start a local Ray instance with --workers CPUs)",
     )
     p.add_argument("--out", type=Path, metavar="DIR", help="output directory (required)")
     p.add_argument("--compare", action="store_true", help="all controllers side by side in one table")
@@ -158,7 +178,7 @@ def _controller_specs(parser: argparse.ArgumentParser, values: list[str]) -> lis
         except (ValueError, OSError, KeyError) as err:  # PolicyLoadError is a ValueError
             fail(parser, f"--controller {name}: {err}")
         learned = name.lower() not in HEURISTICS
-        path = learned and name.lower() != "psto"
+        path = learned and name.lower() not in controller_names()
         label = Path(name).stem if path else name.lower()
         while label in {s.label for s in specs}:
             label += "'"
@@ -192,6 +212,18 @@ def _conditions(
     return conds
 
 
+def _backend(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Backend:
+    """The --backend and --ray-address flags; Ray's absence is a usage error naming its extra."""
+    if args.ray_address and args.backend != "ray":
+        fail(parser, "--ray-address: only with --backend ray")
+    if args.backend == "ray":
+        try:
+            require_ray()
+        except ImportError as err:
+            fail(parser, str(err))
+    return Backend(args.backend, args.ray_address or None)
+
+
 def _rebuild(parser: argparse.ArgumentParser, args: argparse.Namespace, argv: list[str]) -> None:
     src: Path = args.rebuild
     try:
@@ -217,8 +249,9 @@ def main(argv: list[str] | None = None) -> None:
         ("--workers", args.workers, 1),
         ("--seed", args.seed, 0),
     ):
-        if value < low:
+        if value is not None and value < low:
             fail(parser, f"{flag}: must be an integer >= {low}, got {value}")
+    backend = _backend(parser, args)
     try:
         overrides = parse_assignments(args.override, "--override")
     except ValueError as err:
@@ -230,8 +263,14 @@ def main(argv: list[str] | None = None) -> None:
     if args.out is None:
         fail(parser, "--out: give the output directory, e.g. --out results/eval")
 
+    workers = args.workers if args.workers is not None or backend.is_ray else os.cpu_count() or 1
     t0 = time.perf_counter()
-    records = run_grid(specs, conds, args.episodes, args.seed, args.workers, overrides, not args.quiet)
+    try:
+        records = run_grid(
+            specs, conds, args.episodes, args.seed, workers, overrides, not args.quiet, backend
+        )
+    except ConnectionError as err:
+        fail(parser, f"--ray-address: {err}")
     wall = time.perf_counter() - t0
     run = run_metadata(
         "python -m psto_mj.evaluate " + shlex.join(argv),
@@ -241,9 +280,10 @@ def main(argv: list[str] | None = None) -> None:
         seed=args.seed,
         overrides=overrides,
         compare=args.compare,
-        workers=args.workers,
+        workers=workers,
         wall_s=wall,
         n_records=len(records),
+        backend=backend.name,
     )
     out: Path = args.out
     write_outputs(out, run, specs, conds, records)

@@ -15,7 +15,10 @@ per iteration), TensorBoard event files, checkpoints ``model_<iteration>.pt`` an
 ``policy.onnx`` (the final actor, with the encoder configuration in its metadata) and
 ``learning_curve.png``.
 
-Scale-out: simulation runs in ``--workers`` processes on one machine; across GPUs and nodes,
+Scale-out: simulation runs in ``--workers`` processes on one machine, or with ``--backend ray``
+in that many Ray actors on a cluster (``--ray-address HOST:PORT``; default a local Ray
+instance), the learner staying in this process: same seed and workers, same run. A worker
+that dies is restarted with new worlds and the run goes on (a warning says so). Across GPUs,
 launch with ``torchrun --nproc-per-node G -m psto_mj.train ...``: rsl-rl's NCCL data-parallel
 PPO runs one learner per GPU (device ``cuda:$LOCAL_RANK``), every rank simulates its own
 worlds with a seed offset by its rank, and only rank 0 writes logs and checkpoints.
@@ -63,8 +66,10 @@ def __getattr__(name: str) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     passive_openmp()  # first: the imports below load torch, and OpenMP with it
+    from psto_mj.evaluation.cluster import require_ray
+    from psto_mj.evaluation.parallel import BACKENDS
     from psto_mj.policies.learned import PolicyLoadError
-    from psto_mj.training.checkpoints import load_checkpoint, read_teacher, resume_config
+    from psto_mj.training.checkpoints import load_checkpoint, read_init_actor, read_teacher, resume_config
     from psto_mj.training.config import PRESETS, make_config, parse_settings
     from psto_mj.training.runner import train
 
@@ -87,7 +92,28 @@ def main(argv: list[str] | None = None) -> int:
         metavar="PATH",
         help="the teacher policy of a distillation run (--preset student)",
     )
+    parser.add_argument(
+        "--init",
+        default=None,
+        metavar="PATH",
+        help="start a new run's actor (a student's weights) from this policy file, e.g. "
+        "psto_mj/data/psto_policy.pt (replaces the warm start)",
+    )
     parser.add_argument("--workers", type=int, default=None, help="simulation processes (0: in-process)")
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default=None,
+        help="where the simulation workers run: processes here, or Ray actors (pip install "
+        "psto_mj[ray]); the learner stays in this process (default: local, or the checkpoint's)",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="HOST:PORT",
+        help="with --backend ray: the cluster's head (ray start --head), or auto "
+        "(default: start a local Ray instance with --workers CPUs)",
+    )
     parser.add_argument(
         "--set",
         action="append",
@@ -113,6 +139,9 @@ def main(argv: list[str] | None = None) -> int:
             "iterations": args.iterations,
             "workers": args.workers,
             "teacher_checkpoint": args.teacher,
+            "init_actor": args.init,
+            "backend": args.backend,
+            "ray_address": args.ray_address,
         }
         overrides = {**parse_settings(args.set), **{k: v for k, v in flags.items() if v is not None}}
         if args.resume:
@@ -124,14 +153,23 @@ def main(argv: list[str] | None = None) -> int:
             out = Path(args.out) if args.out else Path("runs") / cfg.preset
         if cfg.algorithm == "distillation":
             teacher = read_teacher(cfg.teacher_checkpoint)  # a missing or broken teacher fails here
-    except (ValueError, PolicyLoadError) as err:
+        if cfg.init_actor and resume is None:
+            read_init_actor(cfg.init_actor, cfg.actor)
+        if args.ray_address and cfg.backend != "ray":
+            raise ValueError("--ray-address: only with --backend ray")
+        if cfg.backend == "ray":
+            require_ray()
+    except (ValueError, PolicyLoadError, ImportError) as err:
         fail(parser, str(err))
     if args.stage is not None and not 0 <= args.stage < len(cfg.stages):
         fail(
             parser,
             f"--stage must be in [0, {len(cfg.stages) - 1}] (the curriculum's stages), got {args.stage}",
         )
-    onnx_path = train(cfg, out, resume, quiet=args.quiet, stage=args.stage, teacher=teacher)
+    try:
+        onnx_path = train(cfg, out, resume, quiet=args.quiet, stage=args.stage, teacher=teacher)
+    except ConnectionError as err:  # Ray's head not reachable
+        fail(parser, f"--ray-address: {err}")
     print(f"{out}: checkpoint latest.pt, policy {onnx_path.name}, curve learning_curve.png")
     return 0
 

@@ -30,7 +30,8 @@ LAYERS = [
     ("psto_mj.evaluation",),
     ("psto_mj.training",),
     ("psto_mj.sim2real",),
-    ("psto_mj.train", "psto_mj.evaluate", "psto_mj.render", "psto_mj.demo", "psto_mj.predictor_train"),
+    ("psto_mj.train", "psto_mj.evaluate", "psto_mj.render", "psto_mj.demo", "psto_mj.predictor_train",
+     "psto_mj.hours"),
 ]  # fmt: skip
 
 

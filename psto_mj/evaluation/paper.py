@@ -96,7 +96,10 @@ PSTO, see :func:`paper_column`."""
 
 
 def paper_column(controller: str, learned: bool = False) -> str | None:
-    """The paper's method for one of our controllers: heuristics by name, any learned policy -> PSTO."""
+    """The paper's method for one of our controllers: heuristics by name, the privileged-state
+    teacher -> OPEN (the paper's SOTA on ground-truth states), any other learned policy -> PSTO."""
+    if controller.lower() == "teacher":
+        return "OPEN"
     if learned:
         return "PSTO"
     return CONTROLLER_COLUMNS.get(controller.lower())

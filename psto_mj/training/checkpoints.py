@@ -82,8 +82,28 @@ def read_teacher(path: str | Path) -> dict[str, Any]:
     return {
         "actor_state_dict": data["actor_state_dict"],
         "actor_cfg": data["actor_cfg"],
-        **{k: data[k] for k in ("iteration", "samples", "max_speed") if k in data},
+        **{k: data[k] for k in ("iteration", "samples", "wall_time", "max_speed") if k in data},
     }
+
+
+def read_init_actor(path: str | Path, actor_cfg: dict[str, Any]) -> dict[str, Any]:
+    """The policy file a new run's actor starts from, checked against the run's ``actor_cfg``."""
+    data = read_teacher(path)
+    if data["actor_cfg"] != actor_cfg:
+        raise PolicyLoadError(
+            f"init actor {path}: its architecture ({data['actor_cfg'].get('kind', 'psto')}) differs "
+            "from the configuration's actor; start from a policy trained with the same actor settings"
+        )
+    return data
+
+
+def load_actor_weights(alg: Any, data: dict[str, Any]) -> None:
+    """Start ``alg``'s actor (PPO) or student (distillation) from :func:`read_init_actor`'s ``data``."""
+    model = alg.student if hasattr(alg, "student") else alg.actor
+    try:
+        model.load_state_dict(data["actor_state_dict"], strict=True)
+    except RuntimeError as err:
+        raise PolicyLoadError(f"init actor: the weights do not fit ({str(err).splitlines()[0]})") from err
 
 
 def teacher_provenance(path: str | Path, teacher: dict[str, Any]) -> dict[str, Any]:
@@ -91,7 +111,7 @@ def teacher_provenance(path: str | Path, teacher: dict[str, Any]) -> dict[str, A
     return {
         "path": str(path),
         "actor_cfg": teacher["actor_cfg"],
-        **{k: teacher[k] for k in ("iteration", "samples") if k in teacher},
+        **{k: teacher[k] for k in ("iteration", "samples", "wall_time") if k in teacher},
     }
 
 

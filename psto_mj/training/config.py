@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from psto_mj.cli import parse_assignments
+from psto_mj.evaluation.parallel import BACKENDS, Backend
 from psto_mj.policies.learned import (
     DEFAULT_ACTOR_CFG,
     DEFAULT_TEACHER_CFG,
@@ -42,12 +43,20 @@ class TrainConfig:
     student, it acts, and the frozen ``teacher_checkpoint``'s actor labels every visited state)."""
     teacher_checkpoint: str = ""
     """The teacher of a distillation run: a checkpoint or slim policy file."""
+    init_actor: str = ""
+    """A new run's actor (a distillation run's student) starts from this policy file's weights
+    (a checkpoint or slim policy of the same architecture), e.g. the shipped policy; "" for none.
+    It replaces the warm start."""
     gradient_length: int = 16
     """Distillation: rollout steps whose behaviour losses are summed per gradient step."""
     num_envs: int = 48
     """rsl-rl environments = agent rows (worlds x pursuers); a multiple of 12 for teams of 2, 3, 4."""
     workers: int = 2
     """Simulation processes (0: simulate in the learner's process)."""
+    backend: str = "local"
+    """Where the simulation workers run: ``local`` processes, or ``ray`` actors (``ray_address``)."""
+    ray_address: str = ""
+    """The Ray cluster's head (``host:port`` or ``auto``); "" starts a local Ray instance."""
     iterations: int = 2000
     steps_per_env: int = 64
     """Rollout length per iteration (policy steps per row)."""
@@ -96,6 +105,12 @@ class TrainConfig:
         for name in ("num_envs", "iterations", "steps_per_env", "save_interval", "epochs", "mini_batches"):
             check_int(owner, name, getattr(self, name), lo=1)
         check_int(owner, "workers", self.workers, lo=0)
+        check_choice(owner, "backend", self.backend, BACKENDS)
+        if not isinstance(self.ray_address, str):
+            fail(owner, "ray_address", "a string (host:port, auto, or empty)", self.ray_address)
+        if self.backend == "ray" and self.workers < 1:
+            requirement = "an integer >= 1 with backend 'ray' (its actors simulate the worlds)"
+            fail(owner, "workers", requirement, self.workers)
         check_bool(owner, "clipped_value_loss", self.clipped_value_loss)
         check_bool(owner, "mixed_precision", self.mixed_precision)
         check_choice(owner, "schedule", self.schedule, SCHEDULES)
@@ -113,6 +128,10 @@ class TrainConfig:
         apply_overrides(TaskConfig(), self.task)  # validates the task overrides
         if self.bc_task is not None:
             apply_overrides(TaskConfig(), self.bc_task)
+
+    def worker_backend(self) -> Backend:
+        """Where the simulation workers run."""
+        return Backend(self.backend, self.ray_address or None)
 
     def curriculum(self) -> Curriculum:
         stages = tuple(
@@ -241,7 +260,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
 }
 
-BEFORE_OPTION: dict[str, Any] = {"schedule": "adaptive", "clipped_value_loss": True, "algorithm": "ppo"}
+BEFORE_OPTION: dict[str, Any] = {
+    "schedule": "adaptive",
+    "clipped_value_loss": True,
+    "algorithm": "ppo",
+    "backend": "local",
+}
 """How training behaved before each of these TrainConfig fields existed."""
 TUPLE_FIELDS = ("critic_hidden", "stages")
 """TrainConfig fields that are tuples (JSON, in config.json, checkpoints and --set, has lists)."""

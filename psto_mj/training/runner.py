@@ -31,7 +31,14 @@ from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 from psto_mj.policies.compat import library_mismatch, raised_in
 from psto_mj.policies.learned import LearnedPolicy, save_checkpoint
 from psto_mj.tasks.config import TaskConfig, apply_overrides, config_to_dict
-from psto_mj.training.checkpoints import load_into, make_payload, read_teacher, teacher_provenance
+from psto_mj.training.checkpoints import (
+    load_actor_weights,
+    load_into,
+    make_payload,
+    read_init_actor,
+    read_teacher,
+    teacher_provenance,
+)
 from psto_mj.training.config import TrainConfig
 from psto_mj.training.progress import ProgressLog, plot_learning_curve, progress_row
 from psto_mj.training.threads import passive_openmp
@@ -65,7 +72,21 @@ class PursuitPPO(_LearnerThreads, PPO):
 
 
 class PursuitDistillation(_LearnerThreads, Distillation):
-    """rsl-rl's DAgger distillation with the thread policy of :class:`_LearnerThreads`."""
+    """rsl-rl's DAgger distillation with the thread policy of :class:`_LearnerThreads`, whose
+    student acts on its mean action.
+
+    The behaviour loss fits the mean of the student's Beta head and leaves its concentration
+    free, so sampling from it (rsl-rl's default) adds noise that grows as training moves the
+    concentration: starting from the shipped policy, the stochastic student's success rate fell
+    from 1.0 to 0.59 in six iterations (measured). The evaluation acts on the mean too.
+    """
+
+    def act(self, obs: Any) -> torch.Tensor:
+        self.student(obs, stochastic_output=True)  # sets the distribution rsl-rl's statistics read
+        self.transition.actions = self.student.output_mean.detach()
+        self.transition.privileged_actions = self.teacher(obs).detach()
+        self.transition.observations = obs
+        return self.transition.actions
 
 
 class PursuitRunner(OnPolicyRunner):
@@ -158,6 +179,7 @@ class TrainingRun:
 
         if cfg.algorithm == "distillation" and teacher is None:
             teacher = read_teacher(cfg.teacher_checkpoint)  # before the workers start: fails cleanly
+        init = read_init_actor(cfg.init_actor, cfg.actor) if cfg.init_actor and resume is None else None
         self.task = apply_overrides(TaskConfig(), cfg.task)
         self.curriculum = cfg.curriculum()
         if resume is not None:
@@ -173,6 +195,7 @@ class TrainingRun:
             cfg.workers,
             seed=seed,
             max_episode_steps=self.task.episode_steps,
+            backend=cfg.worker_backend(),
         )
         log_dir = str(out) if (out is not None and rank == 0) else None
         self.teacher_info = None if teacher is None else teacher_provenance(cfg.teacher_checkpoint, teacher)
@@ -209,10 +232,13 @@ class TrainingRun:
             self.runner.current_learning_iteration = done - 1 if done > 0 else None
             self.samples = int(resume.get("samples", 0))
             self.wall = float(resume.get("wall_time", 0.0))
-        elif teacher is not None:
-            load_into(self.runner.alg, teacher)  # an actor's weights: rsl-rl loads them as the teacher
-        elif cfg.bc_episodes > 0 and cfg.bc_controller:
-            self.warm_start()
+        else:
+            if teacher is not None:
+                load_into(self.runner.alg, teacher)  # an actor's weights: rsl-rl loads them as the teacher
+            if init is not None:
+                load_actor_weights(self.runner.alg, init)
+            elif teacher is None and cfg.bc_episodes > 0 and cfg.bc_controller:
+                self.warm_start()
 
     @property
     def iteration(self) -> int:
@@ -226,12 +252,16 @@ class TrainingRun:
         cfg = self.cfg
         t0 = time.time()
         stages = list(self.curriculum.stages[: max(1, cfg.bc_stages)])
+        # On Ray the simulation actors hold the CPUs they need (idle now, but reserved): the
+        # demonstrations, a few hundred episodes once, run on this machine's processes (their
+        # seeds do not depend on where they run).
+        workers = cfg.workers if cfg.backend == "local" else min(cfg.workers, os.cpu_count() or 1)
         demos = collect(
             cfg.bc_controller,
             stages,
             cfg.bc_episodes,
             cfg.task if cfg.bc_task is None else cfg.bc_task,
-            cfg.workers,
+            workers,
             cfg.seed,
             cfg.gamma,
             progress=not self.quiet,

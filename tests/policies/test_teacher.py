@@ -80,3 +80,19 @@ def test_teacher_onnx_equals_torch_and_round_trips_its_kind(tmp_path):
     np.testing.assert_array_equal(slim.act_state(x), policy.act_state(x))
     with pytest.raises(ValueError, match="acts on global_state"):
         policy.act_arrays(np.zeros((1, 2, 6, 120)), np.zeros((1, 12)))
+
+
+def test_the_shipped_teacher_is_a_named_controller_that_catches_a_slow_evader():
+    from psto_mj.policies import controller_names, make_controller
+    from psto_mj.policies.rollout import run_episode
+
+    assert "teacher" in controller_names()
+    policy = make_controller("teacher")
+    assert policy.kind == "teacher" and policy.name == "teacher"
+    x = global_state(3, 4)
+    np.testing.assert_array_equal(policy.act_state(x), policy.act_state(x.copy()))  # deterministic
+    assert np.abs(policy.act_state(x)).max() <= policy.max_speed + 1e-6
+    # The trained network pursues: a 0.6 m/s evader in an open arena is caught (seeded layout).
+    env = make_env(2, 0, 0.6, seed=3, perception=False)
+    result = run_episode(env, policy)
+    assert result.outcome == "capture", result

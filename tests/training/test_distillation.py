@@ -81,3 +81,30 @@ def test_distillation_reduces_the_student_teacher_error_on_held_out_states_and_r
     # The student is a PSTO policy: it loads and exports like the shipped one.
     student = LearnedPolicy(out / "policy.onnx")
     assert student.kind == "psto"
+
+
+def test_a_student_starts_from_its_init_actor_and_acts_on_its_mean(tmp_path):
+    import pytest
+
+    from psto_mj.policies.compat import PolicyLoadError
+    from psto_mj.training.runner import TrainingRun
+
+    teacher_path = random_teacher(tmp_path / "teacher.pt")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        init_path = LearnedPolicy.untrained(3).save(tmp_path / "init.pt")
+    base = {"teacher_checkpoint": str(teacher_path), "num_envs": 12, "workers": 0, "steps_per_env": 8}
+    run = TrainingRun(make_config("student", init_actor=str(init_path), **base), None, quiet=True)
+    try:
+        init = torch.load(init_path, weights_only=False)["actor_state_dict"]
+        for key, value in run.runner.alg.student.state_dict().items():
+            torch.testing.assert_close(value, init[key])
+        obs = run.env.get_observations()
+        action = run.runner.alg.act(obs)
+        torch.testing.assert_close(action, run.runner.alg.student(obs))  # the mean, not a sample
+        torch.testing.assert_close(run.runner.alg.act(obs), action)
+    finally:
+        run.close()
+    # An init actor of another architecture (here the teacher itself) is refused by name.
+    with pytest.raises(PolicyLoadError, match="architecture"):
+        TrainingRun(make_config("student", init_actor=str(teacher_path), **base), None, quiet=True)
