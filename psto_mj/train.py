@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    resume = teacher = None
+    resume = teacher = init = None
     try:
         flags = {
             "seed": args.seed,
@@ -154,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         if cfg.algorithm == "distillation":
             teacher = read_teacher(cfg.teacher_checkpoint)  # a missing or broken teacher fails here
         if cfg.init_actor and resume is None:
-            read_init_actor(cfg.init_actor, cfg.actor)
+            init = read_init_actor(cfg.init_actor, cfg.actor)  # a missing or foreign actor fails here
         if args.ray_address and cfg.backend != "ray":
             raise ValueError("--ray-address: only with --backend ray")
         if cfg.backend == "ray":
@@ -167,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
             f"--stage must be in [0, {len(cfg.stages) - 1}] (the curriculum's stages), got {args.stage}",
         )
     try:
-        onnx_path = train(cfg, out, resume, quiet=args.quiet, stage=args.stage, teacher=teacher)
+        onnx_path = train(cfg, out, resume, quiet=args.quiet, stage=args.stage, teacher=teacher, init=init)
     except ConnectionError as err:  # Ray's head not reachable
         fail(parser, f"--ray-address: {err}")
     print(f"{out}: checkpoint latest.pt, policy {onnx_path.name}, curve learning_curve.png")

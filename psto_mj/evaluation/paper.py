@@ -13,6 +13,8 @@ Transcribed from the LaTeX source of the tables (bold marks dropped). The paper 
 
 from __future__ import annotations
 
+from psto_mj.policies import TEACHER_NAME
+
 TABLE_I_OBSTACLES = (0, 3, 6, 9)
 TABLE_II_SPEED = 2.0
 
@@ -98,7 +100,7 @@ PSTO, see :func:`paper_column`."""
 def paper_column(controller: str, learned: bool = False) -> str | None:
     """The paper's method for one of our controllers: heuristics by name, the privileged-state
     teacher -> OPEN (the paper's SOTA on ground-truth states), any other learned policy -> PSTO."""
-    if controller.lower() == "teacher":
+    if controller.lower() == TEACHER_NAME:
         return "OPEN"
     if learned:
         return "PSTO"

@@ -154,6 +154,8 @@ class TrainingRun:
             instead of the checkpoint's stage and history.
         teacher: a distillation run's teacher as :func:`read_teacher` returned it (None: read
             ``cfg.teacher_checkpoint`` here).
+        init: a new run's starting actor as :func:`read_init_actor` returned it (None: read
+            ``cfg.init_actor`` here).
     """
 
     def __init__(
@@ -164,6 +166,7 @@ class TrainingRun:
         quiet: bool = False,
         stage: int | None = None,
         teacher: dict[str, Any] | None = None,
+        init: dict[str, Any] | None = None,
     ) -> None:
         from psto_mj.training.vecenv import PursuitVecEnv
 
@@ -179,7 +182,10 @@ class TrainingRun:
 
         if cfg.algorithm == "distillation" and teacher is None:
             teacher = read_teacher(cfg.teacher_checkpoint)  # before the workers start: fails cleanly
-        init = read_init_actor(cfg.init_actor, cfg.actor) if cfg.init_actor and resume is None else None
+        if resume is not None:
+            init = None  # a resumed run's actor is the checkpoint's
+        elif cfg.init_actor and init is None:
+            init = read_init_actor(cfg.init_actor, cfg.actor)
         self.task = apply_overrides(TaskConfig(), cfg.task)
         self.curriculum = cfg.curriculum()
         if resume is not None:
@@ -357,10 +363,11 @@ def train(
     quiet: bool = False,
     stage: int | None = None,
     teacher: dict[str, Any] | None = None,
+    init: dict[str, Any] | None = None,
 ) -> Path:
     """Run training into ``out`` (see :class:`TrainingRun`); returns the exported ONNX policy's path."""
     out.mkdir(parents=True, exist_ok=True)
-    run = TrainingRun(cfg, out, resume, quiet, stage, teacher)
+    run = TrainingRun(cfg, out, resume, quiet, stage, teacher, init)
     try:
         if run.rank == 0:
             (out / "config.json").write_text(
