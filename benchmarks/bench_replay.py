@@ -12,6 +12,8 @@ the evader at ``--odom-hz``), then times, in the same run:
 
 * ``index``: opening the log and building the frame index (odometry arrays, cloud stamps);
 * ``frames``: streaming the aligned frames alone (MCAP decompression + PointCloud2 decoding);
+* ``decompression alone``: every compressed chunk decompressed once and nothing else (the floor of
+  a compressed log: zstd at about 0.6 GB/s here is 5 ms per 130k-point cloud);
 * ``replay``: the whole ``replay_log`` (frames + Kalman fusion + injected wall + PSTO + policy), with the
   policy the replay would use by default (shipped, else the untrained actor) and its default of one
   torch thread; the log's opening and indexing are included (the real-time multiple is over the whole).
@@ -65,6 +67,25 @@ def write_log(path: Path, args: argparse.Namespace) -> None:
                     w.write_cloud(d, t0 + t, pts, log_time=t0 + t + 0.02, extra_fields=cloud_fields(pts))
 
 
+def decompression_floor(log_path: Path) -> float:
+    """Seconds to decompress every compressed chunk of the log once, nothing else: what no replay of
+    it can go below on one core (0 for an uncompressed log)."""
+    import mmap
+
+    from psto_mj.sim2real.mcap_reader import McapFile, _ChunkHead, _unpack
+
+    total = 0.0
+    for path in sorted(log_path.glob("*.mcap")):
+        f = McapFile(path)
+        with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            t = time.perf_counter()
+            for unit in f.units:
+                if isinstance(unit, _ChunkHead) and unit.compression:
+                    _unpack(mm, unit, check_crc=False)
+            total += time.perf_counter() - t
+    return total
+
+
 def main() -> None:
     args = _parse()
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
@@ -97,14 +118,15 @@ def main() -> None:
             t = time.perf_counter()
             result = replay_log(log_path, [0, 1], 2, policy)
             t_replay = time.perf_counter() - t
+            t_floor = decompression_floor(log_path)
     assert len(result) == count
     fps = count / t_replay
     print(f"index {t_index:.2f} s, frames {count / t_frames:.1f} frames/s, replay {fps:.1f} frames/s")
     header = ["points", "chunks", "pursuers", "frames", "index (s)", "frames only (frames/s)"]
-    header += ["replay (frames/s)", "ms/frame", "x real time (10 Hz)"]
+    header += ["replay (frames/s)", "ms/frame", "x real time (10 Hz)", "decompression alone (ms/frame)"]
     row = [str(args.points), args.compression, "2", str(count), f"{t_index:.2f}", f"{count / t_frames:.1f}"]
     row += [f"{fps:.1f}"]
-    row += [f"{1e3 * t_replay / count:.1f}", f"{fps / 10.0:.1f}"]
+    row += [f"{1e3 * t_replay / count:.1f}", f"{fps / 10.0:.1f}", f"{1e3 * t_floor / count:.1f}"]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     print("| " + " | ".join(row) + " |")

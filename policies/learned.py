@@ -13,6 +13,7 @@ the Beta distribution's mean (deterministic), mapped to body-frame velocities in
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
 import json
 import warnings
@@ -32,6 +33,7 @@ from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError, libra
 CHECKPOINT_FORMAT = "psto_mj.checkpoint"
 ONNX_METADATA_KEY = "psto_mj"
 SHIPPED_POLICY = "psto_policy.pt"
+RUNTIMES = ("torch", "onnx")
 SHIPPED_POLICIES = {"psto": SHIPPED_POLICY, "teacher": "teacher_policy.pt"}
 """Named policies that ship in ``psto_mj/data``: the PSTO student and the privileged-state teacher."""
 DEFAULT_ACTOR_CFG: dict[str, Any] = {
@@ -171,11 +173,17 @@ class LearnedPolicy(Controller):
     Args:
         path: a checkpoint (``.pt``) or ONNX file; ``None`` loads the policy shipped with the package.
         shipped: which shipped policy ``path=None`` loads (``psto`` or ``teacher``).
+        runtime: what a checkpoint acts through: ``torch``, or ``onnx`` (ONNX Runtime, one thread:
+            about 4x faster per call on a CPU; the checkpoint's ``.onnx`` sibling when it was exported
+            from this very file, else an export made in memory, about 2 s). An ``.onnx`` file always
+            runs on ONNX Runtime.
     """
 
     name = "psto"
 
-    def __init__(self, path: str | Path | None = None, shipped: str = "psto") -> None:
+    def __init__(self, path: str | Path | None = None, shipped: str = "psto", runtime: str = "torch") -> None:
+        if runtime not in RUNTIMES:
+            raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
         self.path = Path(path) if path is not None else shipped_policy_path(shipped)
         if not self.path.is_file():
             hint = " (no trained policy ships with this build; train one with python -m psto_mj.train)"
@@ -183,10 +191,14 @@ class LearnedPolicy(Controller):
                 f"policy file {self.path} does not exist" + (hint if path is None else "")
             )
         self._session = None
+        self.last_distribution: np.ndarray | None = None
         if self.path.suffix.lower() == ".onnx":
-            self._load_onnx()
+            self.actor = None
+            self._load_onnx(self.path)
         else:
             self._load_checkpoint()
+            if runtime == "onnx":
+                self._attach_onnx_runtime()
 
     @classmethod
     def untrained(
@@ -203,7 +215,7 @@ class LearnedPolicy(Controller):
             "using an untrained actor (fixed seed); its actions are not a trained policy", stacklevel=2
         )
         self = cls.__new__(cls)
-        self.path, self._session = None, None
+        self.path, self._session, self.last_distribution = None, None, None
         self.psto = psto or PSTOConfig()
         self.max_speed = max_speed
         self.actor_cfg = actor_cfg or DEFAULT_ACTOR_CFG
@@ -231,29 +243,71 @@ class LearnedPolicy(Controller):
             ) from err
         self.actor = actor.eval()
 
-    def _load_onnx(self) -> None:
+    def _load_onnx(self, path: Path) -> None:
         import onnx
-        import onnxruntime as ort
 
         try:
-            model = onnx.load(str(self.path))
+            model = onnx.load(str(path))
         except Exception as err:
-            raise PolicyLoadError(f"{self.path} is not a readable ONNX file: {err}") from err
-        meta = {p.key: p.value for p in model.metadata_props}
-        if ONNX_METADATA_KEY not in meta:
-            raise PolicyLoadError(
-                f"{self.path} is an ONNX file but not a psto_mj policy export (no metadata)"
-            )
-        info = json.loads(meta[ONNX_METADATA_KEY])
+            raise PolicyLoadError(f"{path} is not a readable ONNX file: {err}") from err
+        info = _onnx_info(model)
+        if info is None:
+            raise PolicyLoadError(f"{path} is an ONNX file but not a psto_mj policy export (no metadata)")
         self.psto = PSTOConfig(**info["psto"])
         self.max_speed = float(info["max_speed"])
         self.actor_cfg = info.get("actor_cfg", {})
         self.meta = info
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = 1
-        self._session = ort.InferenceSession(
-            model.SerializeToString(), opts, providers=["CPUExecutionProvider"]
-        )
+        self._session = _session(model)
+
+    def _attach_onnx_runtime(self) -> None:
+        """Act through ONNX Runtime: the sibling ``.onnx`` exported from this checkpoint, else an
+        export in memory (the torch actor stays, for saving and exporting)."""
+        import onnx
+
+        sibling = self.path.with_suffix(".onnx")
+        digest = _sha256(self.path)
+        if sibling.is_file():
+            with contextlib.suppress(Exception):  # unreadable or foreign: export instead
+                model = onnx.load(str(sibling))
+                if (_onnx_info(model) or {}).get("source_sha256") == digest:
+                    self._session = _session(model)
+                    return
+        self._session = _session(self._onnx_model())
+
+    def _onnx_model(self) -> Any:
+        """This actor as an ONNX model (inputs ``obs`` [, ``psto``], outputs ``actions`` and, for a
+        Beta head, ``distribution``: the raw parameters before softplus) with its configuration."""
+        import dataclasses
+
+        import onnx
+
+        wrapper = _WithDistribution(self.actor.as_onnx().eval())
+        buf = io.BytesIO()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation chatter
+            torch.onnx.export(
+                wrapper,
+                wrapper.get_dummy_inputs(),
+                buf,
+                export_params=True,
+                opset_version=18,
+                input_names=wrapper.input_names,
+                output_names=wrapper.output_names,
+                dynamic_axes={n: {0: "batch"} for n in (*wrapper.input_names, *wrapper.output_names)},
+                dynamo=False,
+            )
+        model = onnx.load_from_string(buf.getvalue())
+        info = {
+            "psto": dataclasses.asdict(self.psto),
+            "max_speed": self.max_speed,
+            "actor_cfg": self.actor_cfg,
+        }
+        info.update({k: v for k, v in self.meta.items() if k in ("iteration", "stage", "samples")})
+        if self.path is not None:
+            info["source_sha256"] = _sha256(self.path)
+        entry = model.metadata_props.add()
+        entry.key, entry.value = ONNX_METADATA_KEY, json.dumps(info)
+        return model
 
     @property
     def kind(self) -> str:
@@ -273,9 +327,14 @@ class LearnedPolicy(Controller):
                 f"got {psto.shape} and {proprio.shape}"
             )
         if self._session is not None:
-            return self._session.run(None, {"obs": proprio, "psto": psto})[0].astype(np.float64)
+            return self._run_session({"obs": proprio, "psto": psto})
         with torch.inference_mode():
             return self._plain(torch.from_numpy(proprio), torch.from_numpy(psto)).numpy().astype(np.float64)
+
+    def _run_session(self, feeds: dict[str, np.ndarray]) -> np.ndarray:
+        out = self._session.run(None, feeds)
+        self.last_distribution = out[1] if len(out) > 1 else None
+        return out[0].astype(np.float64)
 
     def act_state(self, global_state: np.ndarray) -> np.ndarray:
         """Velocity commands (N, 2) of a teacher for its privileged ``global_state`` rows (N, D)."""
@@ -287,7 +346,7 @@ class LearnedPolicy(Controller):
         if x.ndim != 2 or x.shape[1] != GLOBAL_STATE_DIM:
             raise ValueError(f"teacher expects global_state (N, {GLOBAL_STATE_DIM}), got {x.shape}")
         if self._session is not None:
-            return self._session.run(None, {"obs": x})[0].astype(np.float64)
+            return self._run_session({"obs": x})
         with torch.inference_mode():
             return self._plain(torch.from_numpy(x)).numpy().astype(np.float64)
 
@@ -308,7 +367,7 @@ class LearnedPolicy(Controller):
         small file that ships as ``psto_mj/data/psto_policy.pt``."""
         import dataclasses
 
-        if self._session is not None:
+        if self.actor is None:
             raise ValueError("this policy was loaded from ONNX; save the checkpoint it came from")
         payload = {
             "format": CHECKPOINT_FORMAT,
@@ -325,42 +384,65 @@ class LearnedPolicy(Controller):
 
     def export_onnx(self, path: str | Path) -> Path:
         """Write this actor as ONNX (PSTO actor: inputs ``obs`` = proprio (N, 12) and ``psto``;
-        teacher: ``obs`` = global_state; output ``actions``) with its configuration in the metadata."""
-        import dataclasses
-
+        teacher: ``obs`` = global_state; outputs ``actions`` and, for a Beta head, ``distribution``)
+        with its configuration, and the SHA-256 of the checkpoint it came from, in the metadata."""
         import onnx
 
-        if self._session is not None:
+        if self.actor is None:
             raise ValueError("this policy was loaded from ONNX already")
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        wrapper = self.actor.as_onnx().eval()
         tmp = path.with_suffix(".tmp.onnx")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation chatter
-            torch.onnx.export(
-                wrapper,
-                wrapper.get_dummy_inputs(),
-                str(tmp),
-                export_params=True,
-                opset_version=18,
-                input_names=wrapper.input_names,
-                output_names=wrapper.output_names,
-                dynamic_axes={n: {0: "batch"} for n in (*wrapper.input_names, *wrapper.output_names)},
-                dynamo=False,
-            )
-        model = onnx.load(str(tmp))
-        info = {
-            "psto": dataclasses.asdict(self.psto),
-            "max_speed": self.max_speed,
-            "actor_cfg": self.actor_cfg,
-        }
-        info.update({k: v for k, v in self.meta.items() if k in ("iteration", "stage", "samples")})
-        entry = model.metadata_props.add()
-        entry.key, entry.value = ONNX_METADATA_KEY, json.dumps(info)
-        onnx.save(model, str(tmp))
+        onnx.save(self._onnx_model(), str(tmp))
         tmp.replace(path)
         return path
+
+
+class _WithDistribution(torch.nn.Module):
+    """rsl-rl's export wrapper with a second output: what its MLP hands the distribution head (the
+    Beta parameters before softplus), kept by a forward hook, so an ONNX policy can tell saturated
+    and near-uniform actions apart as the torch one does."""
+
+    def __init__(self, inner: torch.nn.Module) -> None:
+        super().__init__()
+        self.inner = inner
+        self._raw: torch.Tensor | None = None
+        head = type(getattr(inner, "deterministic_output", None)).__name__
+        self.has_distribution = "Beta" in head and hasattr(inner, "mlp")
+        if self.has_distribution:
+            inner.mlp.register_forward_hook(self._keep)
+        self.input_names = inner.input_names
+        self.output_names = [*inner.output_names] + (["distribution"] if self.has_distribution else [])
+
+    def _keep(self, module: Any, inputs: Any, output: torch.Tensor) -> None:
+        self._raw = output
+
+    def get_dummy_inputs(self) -> Any:
+        return self.inner.get_dummy_inputs()
+
+    def forward(self, *inputs: torch.Tensor) -> Any:
+        out = self.inner(*inputs)
+        return (out, self._raw) if self.has_distribution else out
+
+
+def _onnx_info(model: Any) -> dict[str, Any] | None:
+    """The psto_mj metadata of an ONNX model, or None."""
+    meta = {p.key: p.value for p in model.metadata_props}
+    return json.loads(meta[ONNX_METADATA_KEY]) if ONNX_METADATA_KEY in meta else None
+
+
+def _session(model: Any) -> Any:
+    """An ONNX Runtime session on one thread (batch-1 inference: more threads only synchronise)."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = 1
+    opts.inter_op_num_threads = 1
+    return ort.InferenceSession(model.SerializeToString(), opts, providers=["CPUExecutionProvider"])
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def main(argv: list[str] | None = None) -> int:

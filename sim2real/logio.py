@@ -40,6 +40,7 @@ import numpy as np
 
 from .log_sources import LogSource, TopicInfo, file_source, folder_source
 from .log_writer import LogWriter
+from .odometry_cdr import decode_odometry, frame_ids
 from .pointcloud import decode_livox_custom, decode_pointcloud2
 from .schema import (
     CLOUD_TYPE,
@@ -343,24 +344,40 @@ class FlightLog:
         return want
 
     def _read_odometry(self, want: dict[str, bool]) -> None:
-        """Decode the odometry of the topics ``want`` (-> is a pose) into the cache in one pass."""
+        """Decode the odometry of the topics ``want`` (-> is a pose) into the cache in one pass:
+        Odometry of a fixed layout as arrays (:mod:`.odometry_cdr`), the rest message by message."""
         types = {t: self._known(t) for t in want}
-        rows: dict[str, list] = {t: [] for t in want}
-        times: dict[str, list] = {t: [] for t in want}
-        frames = dict.fromkeys(want, ("", ""))
+        raws: dict[str, list[bytes | memoryview]] = {t: [] for t in want}
+        log_times: dict[str, list[int]] = {t: [] for t in want}
+        cdr = not self._src.ros1
         for topic, log_time, raw in self._src.raw_many(list(want)):
-            try:
-                m = self._src.deserialize(raw, types[topic])
-            except Exception:  # noqa: BLE001 -- a damaged payload (no CRC to catch it): skip it
-                self._odom_failed[topic] = self._odom_failed.get(topic, 0) + 1
-                continue
-            row, stamp, ids = _odometry_row(m, want[topic])
-            rows[topic].append(row)
-            times[topic].append((stamp, log_time))
-            frames[topic] = frames[topic] if frames[topic][0] else ids
-        for t in want:
-            values = np.array(rows[t], np.float64).reshape(-1, 13)
-            self._odom_cache[t] = (values, np.array(times[t], np.int64).reshape(-1, 2), frames[t])
+            # A view into a decompressed chunk would keep the whole chunk (clouds too) alive.
+            raws[topic].append(bytes(raw) if isinstance(raw, memoryview) else raw)
+            log_times[topic].append(log_time)
+        for t, is_pose in want.items():
+            n = len(raws[t])
+            if cdr and not is_pose and types[t] not in getattr(self._src, "ros1_types", ()):
+                ok, rows, stamps, named = decode_odometry(raws[t])
+            else:
+                ok, rows, named = np.zeros(n, bool), np.full((n, 13), np.nan), None
+                stamps = np.zeros(n, np.int64)
+            slow_ids: dict[int, tuple[str, str]] = {}
+            for k in np.flatnonzero(~ok):
+                try:
+                    m = self._src.deserialize(raws[t][k], types[t])
+                except Exception:  # noqa: BLE001 -- a damaged payload (no CRC to catch it): skip it
+                    self._odom_failed[t] = self._odom_failed.get(t, 0) + 1
+                    continue
+                row, stamps[k], ids = _odometry_row(m, is_pose)
+                rows[k], ok[k], slow_ids[int(k)] = row, True, ids
+                if ids[0] and (named is None or k < named[0]):
+                    named = (int(k), ids)
+            times = np.stack([stamps, np.array(log_times[t], np.int64).reshape(n)], axis=1)
+            frames = named[1] if named is not None else ("", "")
+            if named is None and ok.any():  # no frame_id anywhere: the last message's (child) ids
+                last = int(np.flatnonzero(ok)[-1])
+                frames = slow_ids.get(last) or frame_ids(raws[t][last]) or frames
+            self._odom_cache[t] = (rows[ok], times[ok].reshape(-1, 2), frames)
 
     def _usable_rows(self, topic: str, a: np.ndarray, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Drop rows with a non-finite field or a far-from-unit quaternion; normalise the others."""

@@ -12,15 +12,16 @@ from __future__ import annotations
 import contextlib
 import mmap
 import struct
-import zlib
 from array import array
 from collections import Counter
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import NamedTuple
 
 import lz4.frame
 import zstandard
+from zlib_ng.zlib_ng import crc32  # zlib's polynomial (MCAP's), about 4x faster than zlib's
 
 from .schema import (
     LogCorruptionWarning,
@@ -133,24 +134,54 @@ def _unpack(mm: mmap.mmap, head: _ChunkHead, check_crc: bool = True) -> bytes:
         raise _Bad(f"does not decompress ({type(err).__name__}: {err})") from None
     if len(data) != head.size:
         raise _Bad(f"decompresses to {len(data)} bytes, its header says {head.size}")
-    if check_crc and head.crc and zlib.crc32(data) != head.crc:
+    if check_crc and head.crc and crc32(data) != head.crc:
         raise _Bad("CRC mismatch")
     return data
 
 
 @contextlib.contextmanager
-def _checked_records(mm: mmap.mmap, head: _ChunkHead) -> Iterator[bytes | memoryview]:
+def _checked_records(
+    mm: mmap.mmap, head: _ChunkHead, crc_ok: bool | None = None
+) -> Iterator[bytes | memoryview]:
     """:func:`_unpack`'s checked records; an uncompressed chunk as a view of the file, not a copy (the
-    scan reads each once), released on leaving so the file can close."""
+    scan reads each once), released on leaving so the file can close. ``crc_ok``: the verdict of
+    :func:`_uncompressed_crcs`, when it has one."""
     if head.compression:
         yield _unpack(mm, head)
         return
     if head.data_size != head.size:
         raise _Bad(f"decompresses to {head.data_size} bytes, its header says {head.size}")
     with memoryview(mm)[head.data_start : head.data_start + head.data_size] as view:
-        if head.crc and zlib.crc32(view) != head.crc:
+        if crc_ok is None:
+            crc_ok = not head.crc or crc32(view) == head.crc
+        if not crc_ok:
             raise _Bad("CRC mismatch")
         yield view
+
+
+def _uncompressed_crcs(mm: mmap.mmap, size: int) -> dict[int, bool]:
+    """Whether each uncompressed chunk with a CRC passes it, by the offset of its body, for the
+    unbroken run of records from the file's start. Checked on two threads before the scan (the
+    check releases the GIL; on a log of large clouds it is most of what opening costs)."""
+    heads, pos = {}, 8
+    while pos + 9 <= size:
+        op, length = _REC.unpack_from(mm, pos)
+        end = pos + 9 + length
+        if end > size or op == OP_FOOTER:
+            break
+        head = _chunk_head(mm, pos + 9, end) if op == OP_CHUNK else None
+        if head is not None and not head.compression and head.crc and head.data_size == head.size:
+            heads[pos + 9] = head
+        pos = end
+
+    def check(head: _ChunkHead) -> bool:
+        with memoryview(mm)[head.data_start : head.data_start + head.data_size] as view:
+            return crc32(view) == head.crc
+
+    if len(heads) < 2:
+        return {}
+    with ThreadPoolExecutor(2, thread_name_prefix="mcap-crc") as pool:
+        return dict(zip(heads, pool.map(check, heads.values())))
 
 
 def _kept(buf: bytes | memoryview | mmap.mmap, start: int, end: int) -> bytes:
@@ -159,14 +190,14 @@ def _kept(buf: bytes | memoryview | mmap.mmap, start: int, end: int) -> bytes:
 
 
 def _chunk_records(
-    mm: mmap.mmap, head: _ChunkHead
+    mm: mmap.mmap, head: _ChunkHead, crc_ok: bool | None = None
 ) -> tuple[list, list[tuple[int, int, bytes, int]], int, str | None]:
     """Definitions, (channel id, log time, kept payload, payload size) of messages, end of the parseable
     records, and what broke them.
 
     Raises _Bad when the chunk does not decompress or fails its CRC.
     """
-    with _checked_records(mm, head) as data:
+    with _checked_records(mm, head, crc_ok) as data:
         return _parse_records(data)
 
 
@@ -235,6 +266,31 @@ class _MessageIndex:
                 yield cid, self.times[k], self.small[k]
 
 
+_AHEAD: ThreadPoolExecutor | None = None
+
+
+def _decompressed_ahead(
+    mm: mmap.mmap, units: list[_ChunkHead | tuple[int, int]]
+) -> Iterator[tuple[_ChunkHead | tuple[int, int], bytes | None]]:
+    """Each unit with its decompressed records (None for uncompressed ones), the next compressed
+    chunk decompressing on a thread while the caller works on this one (zstd and lz4 release the
+    GIL: a replay of compressed clouds overlaps decompression with its own computing)."""
+    global _AHEAD
+    if _AHEAD is None:
+        _AHEAD = ThreadPoolExecutor(1, thread_name_prefix="mcap-decompress")
+
+    def start(k: int) -> Future | None:
+        u = units[k] if k < len(units) else None
+        if isinstance(u, _ChunkHead) and u.compression:
+            return _AHEAD.submit(_unpack, mm, u, False)  # checked once, when the file was opened
+        return None
+
+    pending = start(0)
+    for k, unit in enumerate(units):
+        current, pending = pending, start(k + 1)
+        yield unit, current.result() if current is not None else None
+
+
 class McapFile:
     """One pass over one MCAP file, made at open: definitions, verified chunks and a damage report.
 
@@ -263,6 +319,7 @@ class McapFile:
         with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
             if mm[:8] != MCAP_MAGIC:
                 raise LogFormatError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
+            self._crc_ok = _uncompressed_crcs(mm, self.size)
             self._walk(mm)
 
     # --- scanning ---------------------------------------------------------------------------------
@@ -315,7 +372,7 @@ class McapFile:
                 if (head := _chunk_head(mm, body, end)) is None:
                     return False
                 try:
-                    defs, msgs, records_end, broken = _chunk_records(mm, head)
+                    defs, msgs, records_end, broken = _chunk_records(mm, head, self._crc_ok.get(body))
                     if broken and head.crc:  # CRC fine but unparseable: a writer bug, trust nothing
                         raise _Bad(broken)
                 except _Bad as err:  # structurally a chunk, but its content is damaged: skip it whole
@@ -365,24 +422,30 @@ class McapFile:
         if self.index.holds(channel_ids):  # small messages kept at open: no chunk to decompress
             yield from self.index.payloads(channel_ids)
             return
-        with self.path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-            for unit, present in zip(self.units, self.unit_channels, strict=True):
-                if present.isdisjoint(channel_ids):
-                    continue  # decompressing a chunk of other topics' messages is the cost of reading
-                if isinstance(unit, _ChunkHead):
-                    data = _unpack(mm, unit, check_crc=False)  # checked once, when the file was opened
-                    for op, b, e in _records(
-                        data, 0, unit.records_end if unit.records_end >= 0 else len(data)
-                    ):
-                        if op == OP_MESSAGE:
-                            cid, _, log_time, _ = _MSG_HEAD.unpack_from(data, b)
-                            if cid in channel_ids:
-                                yield cid, log_time, memoryview(data)[b + _MSG_HEAD.size : e]
-                else:
-                    b, e = unit
-                    cid, _, log_time, _ = _MSG_HEAD.unpack_from(mm, b)
-                    if cid in channel_ids:
-                        yield cid, log_time, bytes(mm[b + _MSG_HEAD.size : e])
+        # Not closed here: uncompressed payloads are views of the mapping (a 130k-point cloud is 3 MB
+        # not copied), which the caller may still hold; it is unmapped when the last view is gone.
+        with self.path.open("rb") as fh:
+            mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        whole = memoryview(mm)
+        wanted = [
+            u
+            for u, present in zip(self.units, self.unit_channels, strict=True)
+            if not present.isdisjoint(channel_ids)
+        ]  # decompressing a chunk of other topics' messages is the cost of reading: skip those
+        for unit, data in _decompressed_ahead(mm, wanted):
+            if isinstance(unit, _ChunkHead):
+                base, view = (0, memoryview(data)) if unit.compression else (unit.data_start, whole)
+                end = base + (unit.records_end if unit.records_end >= 0 else unit.size)
+                for op, b, e in _records(view, base, end):
+                    if op == OP_MESSAGE:
+                        cid, _, log_time, _ = _MSG_HEAD.unpack_from(view, b)
+                        if cid in channel_ids:
+                            yield cid, log_time, view[b + _MSG_HEAD.size : e]
+            else:
+                b, e = unit
+                cid, _, log_time, _ = _MSG_HEAD.unpack_from(mm, b)
+                if cid in channel_ids:
+                    yield cid, log_time, bytes(mm[b + _MSG_HEAD.size : e])
 
     def damage_report(self) -> list[tuple[type[LogWarning], str]]:
         """One (warning class, text) per kind of damage found by the scan."""

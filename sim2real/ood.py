@@ -86,15 +86,21 @@ def action_flags(
 
 
 class BetaProbe:
-    """Reads the Beta parameters of a checkpoint policy's last call (no second forward pass): a forward
-    hook on the actor's MLP keeps its raw output, ``softplus(raw) + 1`` as rsl-rl's Beta head does."""
+    """Reads the Beta parameters of a policy's last call (no second forward pass), ``softplus(raw) + 1``
+    as rsl-rl's Beta head computes them from the raw output of the actor's MLP: a policy on ONNX
+    Runtime returns that raw output as its ``distribution`` output; on torch, a forward hook on the
+    MLP keeps it."""
 
     def __init__(self, policy: Any) -> None:
         self._raw: Any = None
         self._handle = None
-        plain = None
-        if getattr(policy, "_session", None) is None and getattr(policy, "actor", None) is not None:
-            plain = getattr(policy, "_plain", None)
+        self._policy = None
+        session = getattr(policy, "_session", None)
+        if session is not None:
+            if "distribution" in [o.name for o in session.get_outputs()]:
+                self._policy = policy
+            return
+        plain = getattr(policy, "_plain", None) if getattr(policy, "actor", None) is not None else None
         mlp = getattr(plain, "mlp", None)
         head = type(getattr(plain, "deterministic_output", None)).__name__
         if mlp is not None and "Beta" in head:
@@ -105,20 +111,21 @@ class BetaProbe:
 
     @property
     def available(self) -> bool:
-        return self._handle is not None
+        return self._handle is not None or self._policy is not None
 
     def params(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(alpha, beta), each (N, 2), of the last call; None for policies without a readable Beta head."""
+        if self._policy is not None:
+            self._raw = self._policy.last_distribution
         if self._raw is None:
             return None
-        import torch
-
-        with torch.inference_mode():
-            raw = self._raw.detach().to(torch.float64)
-            alpha = torch.nn.functional.softplus(raw[:, 0]) + 1.0
-            beta = torch.nn.functional.softplus(raw[:, 1]) + 1.0
+        raw = self._raw.detach().numpy() if hasattr(self._raw, "detach") else self._raw
+        raw = np.asarray(raw, np.float64)
         self._raw = None
-        return alpha.numpy(), beta.numpy()
+        # softplus(x) + 1 as torch computes it (x itself above its threshold of 20), in numpy: a
+        # frame's two tiny tensors are not worth torch's dispatch.
+        params = np.where(raw > 20.0, raw, np.log1p(np.exp(np.minimum(raw, 20.0)))) + 1.0
+        return params[:, 0], params[:, 1]
 
     def close(self) -> None:
         if self._handle is not None:

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import warnings
 from collections.abc import Mapping, Sequence
@@ -123,14 +124,15 @@ def boundary_points(
 
 
 def load_policy(path: str | Path | None = None) -> Any:
-    """A :class:`~psto_mj.policies.learned.LearnedPolicy`: ``path``, else the shipped policy, else (until
-    one ships) an untrained actor from seed 0, which warns."""
+    """A :class:`~psto_mj.policies.learned.LearnedPolicy` on ONNX Runtime (a replay is inference
+    only): ``path``, else the shipped policy, else (until one ships) an untrained actor from seed 0,
+    which warns."""
     from psto_mj.policies.learned import LearnedPolicy, shipped_policy_path
 
     if path is not None:
-        return LearnedPolicy(path)
+        return LearnedPolicy(path, runtime="onnx")
     if shipped_policy_path().is_file():
-        return LearnedPolicy()
+        return LearnedPolicy(runtime="onnx")
     return LearnedPolicy.untrained(0)
 
 
@@ -194,6 +196,7 @@ def replay_log(
     progress: bool = False,
     strict: bool = False,
     threads: int | None = 1,
+    encode_threads: int | None = None,
 ) -> ReplayResult:
     """Replay ``log`` for the team ``pursuers`` against ``evader`` (see the module docstring).
 
@@ -208,7 +211,9 @@ def replay_log(
     (``TaskConfig.predictor``).
     ``rate_hz`` defaults to the policy's rate, 1 / ``policy.psto.step_dt`` (its predictions are in policy
     steps). ``boundary=None`` injects no wall. ``threads``: torch threads during the replay (None: leave
-    torch's setting). Raises LogFormatError for unusable logs, ValueError for bad arguments.
+    torch's setting); ``encode_threads``: pursuers whose PSTO is encoded at once (None: as many as
+    there are cores; the result is the same). Raises LogFormatError for unusable logs, ValueError for
+    bad arguments.
     """
     if fusion not in FUSIONS:
         raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
@@ -232,7 +237,9 @@ def replay_log(
     cfg = FrameConfig(rate_hz, evader_range=evader_range)
     frames = FrameStream(team, pursuers, evader, cfg, strict=strict)
     n, total = len(frames.pursuers), len(frames)
-    encoder = IntentEncoder(n, psto_cfg, predictor)
+    if encode_threads is None:
+        encode_threads = min(n, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
+    encoder = IntentEncoder(n, psto_cfg, predictor, threads=max(1, int(encode_threads)))
     link = LinkConfig(enabled=fusion == "kalman")
     estimator = SharedStateEstimator(n, link, tracker or TrackerConfig(), np.random.default_rng(0))
     directions = grid_pattern(LidarConfig())

@@ -24,11 +24,13 @@ class IntentEncoder:
         num_pursuers: team size N.
         psto: encoder configuration (``horizon`` and ``step_dt`` set the predictions).
         predictor: evader predictor name (see :func:`psto_mj.perception.predictor.make_predictor`).
+        threads: pursuers encoded at once (see :func:`psto_mj.perception.psto.encode_batch`).
     """
 
-    def __init__(self, num_pursuers: int, psto: PSTOConfig, predictor: str = "cv") -> None:
+    def __init__(self, num_pursuers: int, psto: PSTOConfig, predictor: str = "cv", threads: int = 1) -> None:
         self.n = num_pursuers
         self.cfg = psto
+        self.threads = threads
         self.predictor = make_predictor(predictor, psto.horizon, psto.step_dt)
         self._rows = np.arange(num_pursuers)[:, None]
         self._others = np.array(
@@ -71,7 +73,7 @@ class IntentEncoder:
         world = np.concatenate([evader_world, mates.reshape(n, others.shape[1] * k1, 3)], axis=1)
         body = world_to_body(world, pos, quat)
         evader_body, mates_body = body[:, :k1], body[:, k1:].reshape(mates.shape)
-        return encode_batch(clouds, evader_body, mates_body, cfg), evader_world
+        return encode_batch(clouds, evader_body, mates_body, cfg, self.threads), evader_world
 
 
 @numba.njit(cache=True)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cached_property
 from numbers import Integral, Real
@@ -335,9 +336,15 @@ def _as_intent(points: object | None, name: str, expected: str, lead: tuple, ndi
 
 
 def _run(
-    lidar: np.ndarray, offsets: np.ndarray, evader: np.ndarray, team: np.ndarray, cfg: PSTOConfig
+    lidar: np.ndarray,
+    offsets: np.ndarray,
+    evader: np.ndarray,
+    team: np.ndarray,
+    cfg: PSTOConfig,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
-    out = np.empty((offsets.shape[0] - 1, 2, cfg.rows, cfg.cols), np.float32)
+    if out is None:
+        out = np.empty((offsets.shape[0] - 1, 2, cfg.rows, cfg.cols), np.float32)
     _encode_kernel(
         lidar,
         offsets,
@@ -351,6 +358,39 @@ def _run(
         *cfg._geometry,
         out,
     )
+    return out
+
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """A process-wide pool of at least ``workers`` threads (the kernel releases the GIL)."""
+    global _POOL
+    if _POOL is None or _POOL._max_workers < workers:
+        _POOL = ThreadPoolExecutor(workers, thread_name_prefix="psto-encode")
+    return _POOL
+
+
+def _run_threaded(
+    clouds: list[np.ndarray], evader: np.ndarray, team: np.ndarray, cfg: PSTOConfig, threads: int
+) -> np.ndarray:
+    """:func:`_run` with the agents split into ``threads`` groups encoded at once (each agent's
+    grid depends on its own inputs only, so the result is the same bit for bit)."""
+    batch = len(clouds)
+    out = np.empty((batch, 2, cfg.rows, cfg.cols), np.float32)
+
+    def work(a: int, b: int) -> None:
+        lidar = clouds[a] if b - a == 1 else np.concatenate(clouds[a:b])
+        offsets = np.concatenate([[0], np.cumsum([c.shape[0] for c in clouds[a:b]])]).astype(np.int64)
+        _run(np.ascontiguousarray(lidar), offsets, evader[a:b], team[a:b], cfg, out[a:b])
+
+    bounds = np.linspace(0, batch, min(threads, batch) + 1).round().astype(int)
+    spans = list(zip(bounds[:-1].tolist(), bounds[1:].tolist()))
+    futures = [_pool(len(spans) - 1).submit(work, a, b) for a, b in spans[1:]]
+    work(*spans[0])
+    for f in futures:
+        f.result()
     return out
 
 
@@ -398,25 +438,32 @@ def encode_batch(
     evader_points: np.ndarray | None,
     teammate_points: np.ndarray | None,
     cfg: PSTOConfig = DEFAULT_CONFIG,
+    threads: int = 1,
 ) -> np.ndarray:
     """PSTO observations (B, 2, rows, cols) float32 of B agents, bitwise equal to ``encode`` per agent.
 
     lidar_points: (B, N, 3) padded with NaN rows, or a sequence of B arrays of shape (Ni, 3).
     evader_points: (B, K+1, 3), NaN rows where an agent has no evader point, or None.
     teammate_points: (B, M, K+1, 3), NaN-padded, or None.
+    threads: encode up to this many agents at once, on threads (the same result; worth it for
+    clouds of many thousand points, as a log replay has, not for the simulator's 720 rays).
     """
     if isinstance(lidar_points, (list, tuple)):
         clouds = [_as_lidar(p, f"lidar_points[{i}]", "(Ni, 3)", 2) for i, p in enumerate(lidar_points)]
         counts = [c.shape[0] for c in clouds]
-        lidar = np.concatenate(clouds) if clouds else np.zeros((0, 3))
+        lidar = None
     else:
         padded = _as_lidar(lidar_points, "lidar_points", "(B, N, 3) or a list of B (Ni, 3) arrays", 3)
-        counts = [padded.shape[1]] * padded.shape[0]
+        clouds, counts = list(padded), [padded.shape[1]] * padded.shape[0]
         lidar = padded.reshape(-1, 3)
     batch = len(counts)
-    offsets = np.concatenate([[0], np.cumsum(counts, dtype=np.int64)]).astype(np.int64)
     evader = _as_intent(evader_points, "evader_points", f"(B, K+1, 3) with B={batch}", (batch,), 3)
     team = _as_intent(teammate_points, "teammate_points", f"(B, M, K+1, 3) with B={batch}", (batch,), 4)
+    if threads > 1 and batch > 1:
+        return _run_threaded(clouds, evader, team, cfg, threads)
+    if lidar is None:
+        lidar = np.concatenate(clouds) if clouds else np.zeros((0, 3))
+    offsets = np.concatenate([[0], np.cumsum(counts, dtype=np.int64)]).astype(np.int64)
     return _run(np.ascontiguousarray(lidar), offsets, evader, team, cfg)
 
 

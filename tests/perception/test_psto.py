@@ -492,3 +492,20 @@ def test_extrapolate_constant_velocity_errors():
         extrapolate_constant_velocity(np.zeros(3), np.zeros(3), -1, 0.1)
     with pytest.raises(ValueError, match="dt must be a finite number > 0, got 0.0"):
         extrapolate_constant_velocity(np.zeros(3), np.zeros(3), 3, 0.0)
+
+
+def test_encoding_on_threads_is_bitwise_the_serial_encoding():
+    rng = np.random.default_rng(7)
+    clouds = [
+        rng.normal(0, 4, (n, 3)).astype(dtype)
+        for n, dtype in [(5000, np.float32), (0, np.float32), (3000, np.float64)]
+    ]
+    clouds[0][::97] = np.nan  # dropped rows change nothing
+    evader = rng.normal(0, 3, (3, 11, 3))
+    evader[1] = np.nan  # an agent without an evader estimate
+    team = rng.normal(0, 3, (3, 2, 11, 3))
+    serial = encode_batch(clouds, evader, team, threads=1)
+    for threads in (2, 3, 8):
+        np.testing.assert_array_equal(encode_batch(clouds, evader, team, threads=threads), serial)
+    for i, c in enumerate(clouds):  # and each agent's grid is its own encode()
+        np.testing.assert_array_equal(serial[i], encode(c, evader[i], team[i]))

@@ -52,3 +52,52 @@ def test_shipped_policy_onnx_export_matches_torch(shipped, tmp_path):
     psto[:, 1] = rng.uniform(0, 2, (8, 6, 120))
     proprio = rng.normal(size=(8, 12)).astype(np.float32)
     np.testing.assert_allclose(onnx.act_arrays(psto, proprio), shipped.act_arrays(psto, proprio), atol=1e-5)
+
+
+def _inputs(n: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(3)
+    psto = rng.uniform(0, 10, (n, 2, 6, 120)).astype(np.float32)
+    psto[:, 1] = rng.uniform(-2, 2, (n, 6, 120))
+    return psto, rng.normal(size=(n, 12)).astype(np.float32)
+
+
+def test_onnx_runtime_acts_and_reports_the_beta_parameters_as_torch_does(shipped):
+    from psto_mj.sim2real.ood import BetaProbe
+
+    fast = LearnedPolicy(runtime="onnx")
+    assert fast._session is not None and fast.actor is not None  # the torch actor stays, for saving
+    psto, proprio = _inputs()
+    probes = BetaProbe(shipped), BetaProbe(fast)
+    assert all(p.available for p in probes)
+    np.testing.assert_allclose(fast.act_arrays(psto, proprio), shipped.act_arrays(psto, proprio), atol=1e-5)
+    (a_onnx, b_onnx), (a_torch, b_torch) = probes[1].params(), probes[0].params()
+    np.testing.assert_allclose(a_onnx, a_torch, rtol=1e-4)
+    np.testing.assert_allclose(b_onnx, b_torch, rtol=1e-4)
+    assert (a_torch >= 1).all() and (b_torch >= 1).all()  # softplus(raw) + 1
+
+
+def test_the_shipped_onnx_sibling_is_the_export_of_the_shipped_checkpoint():
+    """When the shipped checkpoint changes, re-export: python -m psto_mj.policies.learned
+    psto_mj/data/psto_policy.pt psto_mj/data/psto_policy.onnx."""
+    import hashlib
+
+    import onnx
+
+    from psto_mj.policies.learned import _onnx_info
+
+    pt = shipped_policy_path()
+    info = _onnx_info(onnx.load(str(pt.with_suffix(".onnx"))))
+    assert info["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
+
+
+def test_a_stale_sibling_is_not_used(shipped, tmp_path):
+    ckpt = tmp_path / "policy.pt"
+    ckpt.write_bytes(shipped_policy_path().read_bytes())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        LearnedPolicy.untrained(5).export_onnx(ckpt.with_suffix(".onnx"))  # another actor's export
+    fast = LearnedPolicy(ckpt, runtime="onnx")  # exports the checkpoint itself, in memory
+    psto, proprio = _inputs(4)
+    np.testing.assert_allclose(fast.act_arrays(psto, proprio), shipped.act_arrays(psto, proprio), atol=1e-5)
+    with pytest.raises(ValueError, match="runtime must be one of"):
+        LearnedPolicy(ckpt, runtime="tensorrt")
