@@ -3,7 +3,9 @@
 A controller takes the composer observation dict of one world and returns the env action:
 (N, 2) body-frame planar velocity commands in m/s. Heuristics read only what a pursuer has on
 board: its own state estimate, teammates and evader as received over the radio link
-(``teammate_est``, ``evader_est``) and its LiDAR, through the PSTO's LiDAR channel.
+(``teammate_est``, ``evader_est``) and its LiDAR, through the PSTO's LiDAR channel. In a world
+with perception off (``TaskConfig.perception=False``: exact states, no LiDAR) they see the
+obstacles as the nearest points of the true boxes instead, within LiDAR range.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 from psto_mj.geometry import yaw_from_quat
 from psto_mj.perception.psto import PSTOConfig
 from psto_mj.tasks.config import TaskConfig
+from psto_mj.tasks.kernels import GLOBAL_STATE_SLICES
 
 DRONE_MASK_RADIUS = 0.6
 """LiDAR returns this close to a teammate's or the evader's estimate are that drone, m."""
@@ -48,7 +51,8 @@ class PursuerView:
     evader_pos: np.ndarray | None
     evader_vel: np.ndarray | None
     obstacles: np.ndarray
-    """Nearest point of each LiDAR obstacle cluster (K, 2), wall and drones removed."""
+    """Nearest point of each LiDAR obstacle cluster (K, 2), wall and drones removed (perception
+    off: of each true obstacle box within LiDAR range)."""
 
 
 def pursuer_views(obs: dict[str, np.ndarray], config: TaskConfig) -> list[PursuerView]:
@@ -57,6 +61,7 @@ def pursuer_views(obs: dict[str, np.ndarray], config: TaskConfig) -> list[Pursue
     ev = np.asarray(obs["evader_est"], dtype=np.float64)
     quat = np.asarray(obs["proprio"], dtype=np.float64)[:, :4]
     psto = np.asarray(obs["psto"])
+    boxes = None if config.perception else obstacle_centres(obs["global_state"], config.arena.radius)
     n = est.shape[0]
     views = []
     for i in range(n):
@@ -79,10 +84,31 @@ def pursuer_views(obs: dict[str, np.ndarray], config: TaskConfig) -> list[Pursue
                 evader_vel=ev[i, 3:5].copy() if seen else None,
                 obstacles=lidar_obstacles(
                     psto[i, 0], config.psto, own[:2], yaw, np.vstack(drones), config.arena.radius
-                ),
+                )
+                if boxes is None
+                else box_points(boxes, own[:2], config.arena.obstacle_size / 2, config.lidar.r_max),
             )
         )
     return views
+
+
+def obstacle_centres(global_state: np.ndarray, arena_radius: float) -> np.ndarray:
+    """World-frame centres (K, 2) of the obstacle boxes, from any agent's ``global_state`` row
+    (its own position and its obstacle slots, relative to it and a mask, are in arena radii)."""
+    row = np.asarray(global_state, dtype=np.float64)[0]
+    s = GLOBAL_STATE_SLICES
+    slots = row[s["obstacles"]].reshape(-1, 3)
+    own = row[s["own"]][:2]
+    return (slots[slots[:, 2] > 0.5, :2] + own) * arena_radius
+
+
+def box_points(centres: np.ndarray, pos: np.ndarray, half: float, r_max: float) -> np.ndarray:
+    """The nearest point (K, 2) of each axis-aligned square box (centre, half side ``half``) to
+    ``pos``, for boxes whose nearest point lies within ``r_max``."""
+    if not len(centres):
+        return np.zeros((0, 2))
+    pts = np.clip(pos[None, :], centres - half, centres + half)
+    return pts[np.linalg.norm(pts - pos[None, :], axis=1) <= r_max]
 
 
 def lidar_obstacles(

@@ -172,3 +172,25 @@ def test_heuristics_close_on_a_slow_evader_in_a_real_episode(name, closest_appro
     d0, closest, outcome = closest_approach(make_controller(name), steps=60)
     assert outcome in ("running", "capture")
     assert closest < d0 - 0.5
+
+
+def test_with_perception_off_heuristics_see_the_true_boxes():
+    """Exact states and no LiDAR (the protocol of an ideal-sensing study): the obstacles a heuristic
+    repels from are the nearest points of the real boxes, not nothing."""
+    from psto_mj.policies.base import pursuer_views
+    from psto_mj.tasks import make_env
+
+    env = make_env(2, 6, 1.0, seed=3, perception=False)
+    ts = env.reset()
+    cfg = env.task.config
+    half = cfg.arena.obstacle_size / 2
+    centres = env.task.obstacles.reshape(-1, 2)
+    for view, pos in zip(pursuer_views(ts.observation, cfg), env.task.state.pos[:2, :2]):
+        expected = np.clip(pos, centres - half, centres + half)  # nearest point of each box
+        in_range = np.linalg.norm(expected - pos, axis=1) <= cfg.lidar.r_max
+        expected, boxes = expected[in_range], centres[in_range]
+        assert len(view.obstacles) == len(expected) > 0
+        np.testing.assert_allclose(view.obstacles, expected, atol=1e-5)  # global_state is float32
+        # each point lies on its box's boundary: one coordinate at a face
+        on_face = np.isclose(np.abs(view.obstacles - boxes).max(axis=1), half, atol=1e-5)
+        assert on_face.all()
