@@ -6,23 +6,35 @@ axes so that one call serves one agent or a whole batch of worlds.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
+
+
+@numba.njit(cache=True)
+def _quat_to_mat(q, out) -> None:
+    for i in range(q.shape[0]):
+        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+        out[i, 0, 0] = 1 - 2 * (y * y + z * z)
+        out[i, 0, 1] = 2 * (x * y - w * z)
+        out[i, 0, 2] = 2 * (x * z + w * y)
+        out[i, 1, 0] = 2 * (x * y + w * z)
+        out[i, 1, 1] = 1 - 2 * (x * x + z * z)
+        out[i, 1, 2] = 2 * (y * z - w * x)
+        out[i, 2, 0] = 2 * (x * z - w * y)
+        out[i, 2, 1] = 2 * (y * z + w * x)
+        out[i, 2, 2] = 1 - 2 * (x * x + y * y)
 
 
 def quat_to_mat(quat: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) from unit quaternions (..., 4) in (w, x, y, z) order."""
     q = np.asarray(quat, dtype=np.float64)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    if q.shape[-1:] != (4,):
+        raise ValueError(f"quat_to_mat needs quaternions of shape (..., 4), got {q.shape}")
     out = np.empty(q.shape[:-1] + (3, 3))
-    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    out[..., 0, 1] = 2 * (x * y - w * z)
-    out[..., 0, 2] = 2 * (x * z + w * y)
-    out[..., 1, 0] = 2 * (x * y + w * z)
-    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    out[..., 1, 2] = 2 * (y * z - w * x)
-    out[..., 2, 0] = 2 * (x * z - w * y)
-    out[..., 2, 1] = 2 * (y * z + w * x)
-    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    # One compiled pass (about 1 us) instead of nine numpy expressions (about 20 us): the
+    # simulator calls this several times per control step. The arithmetic is the same, in the
+    # same order, so the matrices are bit for bit those of the numpy expressions.
+    _quat_to_mat(np.ascontiguousarray(q).reshape(-1, 4), out.reshape(-1, 3, 3))
     return out
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import mujoco
+import numba
 import numpy as np
 
 from psto_mj.models.constants import airframe
@@ -158,14 +159,64 @@ class LidarNoise:
         """Noisy copy of ``ranges`` (inf = no return); dropped rays become inf."""
         if self.std == 0 and self.bias == 0 and self.scale == 1 and self.dropout == 0 and self.spurious == 0:
             return ranges
-        out = ranges * self.scale + self.bias + rng.normal(0.0, self.std, ranges.shape)
-        out = np.where(np.isfinite(ranges), np.maximum(out, 1e-3), np.inf)
-        if self.dropout > 0:
-            out[rng.random(ranges.shape) < self.dropout] = np.inf
-        if self.spurious > 0:
-            spur = rng.random(ranges.shape) < self.spurious
-            out[spur] = rng.uniform(0.1, r_max, int(spur.sum()))
+        # The draws stay numpy's, in this order (same seed, same noise); only the arithmetic is
+        # compiled. Empty arrays stand for the draws a zero probability does not make.
+        gauss = rng.normal(0.0, self.std, ranges.shape)
+        drop = rng.random(ranges.shape) if self.dropout > 0 else _NO_DRAWS
+        spur = rng.random(ranges.shape) if self.spurious > 0 else _NO_DRAWS
+        values = rng.uniform(0.1, r_max, np.count_nonzero(spur < self.spurious)) if spur.size else _NO_DRAWS
+        out = np.empty_like(ranges, dtype=np.float64)
+        _noisy_ranges(
+            ranges, self.scale, self.bias, gauss, drop, self.dropout, spur, self.spurious, values, out
+        )
         return out
+
+
+_NO_DRAWS = np.empty(0)
+
+
+@numba.njit(cache=True)
+def _noisy_ranges(ranges, scale, bias, gauss, drop, dropout, spur, spurious, values, out) -> None:
+    """:meth:`LidarNoise.apply` on given draws: ``ranges * scale + bias + gauss`` (at least
+    1 mm) where there is a return, inf where ``drop < dropout``, the next of ``values`` where
+    ``spur < spurious`` (the empty draws of a zero probability change nothing)."""
+    j = 0
+    for i in range(ranges.shape[0]):
+        r = ranges[i]
+        v = np.inf
+        if np.isfinite(r):
+            v = max(r * scale + bias + gauss[i], 1e-3)
+        if drop.shape[0] and drop[i] < dropout:
+            v = np.inf
+        if spur.shape[0] and spur[i] < spurious:
+            v = values[j]
+            j += 1
+        out[i] = v
+
+
+@numba.njit(cache=True)
+def _first_returns(geomid, dist, boundary, out) -> None:
+    """Range per ray: MuJoCo's hit (geom id >= 0) or the analytic boundary, whichever is nearer."""
+    for i in range(geomid.shape[0]):
+        out[i] = min(dist[i] if geomid[i] >= 0 else np.inf, boundary[i])
+
+
+@numba.njit(cache=True)
+def _cloud(dirs, ranges, r_max):
+    """Sensor-frame points (float32) of the rays that returned within ``r_max``, and the nearest."""
+    hit = ranges < r_max
+    m = np.count_nonzero(hit)
+    cloud = np.empty((m, 3), np.float32)
+    nearest = np.inf
+    j = 0
+    for i in range(ranges.shape[0]):
+        if hit[i]:
+            r = ranges[i]
+            nearest = min(nearest, r)
+            for a in range(3):
+                cloud[j, a] = np.float32(dirs[i, a] * r)
+            j += 1
+    return cloud, nearest
 
 
 class Lidar:
@@ -193,6 +244,7 @@ class Lidar:
         n = cfg.num_rays
         self._geomid = np.zeros(n, dtype=np.int32)
         self._dist = np.zeros(n, dtype=np.float64)
+        self._ranges = np.zeros(n, dtype=np.float64)
         self.noise = [LidarNoise() for _ in self.body_ids]
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -205,16 +257,21 @@ class Lidar:
         return self._grid if self._grid is not None else livox_pattern(self.cfg, self.frame)
 
     def scan(
-        self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        rng: np.random.Generator,
+        origins: list[np.ndarray] | None = None,
     ) -> tuple[list[np.ndarray], np.ndarray]:
         """One frame for every drone: sensor-frame clouds (list of (Ni, 3) float32) and each
-        drone's minimum measured range (inf when it saw nothing)."""
+        drone's minimum measured range (inf when it saw nothing). ``origins``: each sensor's
+        world position if the caller has it (:func:`sensor_origin`)."""
         dirs = self.directions()
         r_max = self.cfg.r_max
         clouds, min_range = [], np.full(len(self.body_ids), np.inf)
         for i, body in enumerate(self.body_ids):
             rot = data.xmat[body].reshape(3, 3)
-            origin = sensor_origin(data, body)
+            origin = sensor_origin(data, body) if origins is None else origins[i]
             world_dirs = dirs @ rot.T
             mujoco.mj_multiRay(
                 model,
@@ -230,12 +287,10 @@ class Lidar:
                 len(dirs),
                 r_max,
             )
-            ranges = np.where(self._geomid >= 0, self._dist, np.inf)
-            ranges = np.minimum(ranges, cast_boundary(origin, world_dirs, *self.arena))
-            ranges = self.noise[i].apply(ranges, r_max, rng)
-            hit = ranges < r_max
-            if hit.any():
-                min_range[i] = ranges[hit].min()
-            clouds.append((dirs[hit] * ranges[hit, None]).astype(np.float32))
+            boundary = cast_boundary(origin, world_dirs, *self.arena)
+            _first_returns(self._geomid, self._dist, boundary, self._ranges)
+            ranges = self.noise[i].apply(self._ranges, r_max, rng)
+            cloud, min_range[i] = _cloud(dirs, ranges, r_max)
+            clouds.append(cloud)
         self.frame += 1
         return clouds, min_range

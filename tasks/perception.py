@@ -67,16 +67,19 @@ class Perception:
         if not cfg.perception:
             return self._ground_truth(pos, vel, obstacles)
 
+        # Each LiDAR's world position, shared by the scan and the line-of-sight test.
+        origins = [sensor_origin(data, body) for body in self.lidar.body_ids]
         if cfg.lidar.enabled:
-            clouds, min_range = self.lidar.scan(model, data, rng)
+            clouds, min_range = self.lidar.scan(model, data, rng, origins)
         else:
             clouds, min_range = [np.zeros((0, 3), np.float32) for _ in range(n)], np.full(n, np.inf)
 
-        observed = self._line_of_sight(model, data, pos)
+        observed = self._line_of_sight(model, data, pos, origins)
         rnd = cfg.randomization
         pos_std, vel_std = rnd.relative_noise if rnd.enabled else (0.0, 0.0)
-        own = np.hstack([pos[:n], vel[:n]])
-        ev_obs = np.tile(np.hstack([pos[n], vel[n]]), (n, 1))
+        own = np.concatenate([pos[:n], vel[:n]], axis=1)
+        ev_obs = np.empty((n, 6))
+        ev_obs[:, :3], ev_obs[:, 3:] = pos[n], vel[n]
         if pos_std > 0 or vel_std > 0:
             std = np.r_[np.full(3, pos_std), np.full(3, vel_std)]
             own = own + rng.normal(0.0, std, own.shape)
@@ -125,13 +128,21 @@ class Perception:
             evader_prediction=np.full((n, p.horizon + 1, 3), np.nan),
         )
 
-    def _line_of_sight(self, model: mujoco.MjModel, data: mujoco.MjData, pos: np.ndarray) -> np.ndarray:
-        """(N,) whether each pursuer sees the evader: within LiDAR range and not behind an obstacle."""
+    def _line_of_sight(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        pos: np.ndarray,
+        origins: list[np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """(N,) whether each pursuer sees the evader: within LiDAR range and not behind an
+        obstacle. ``origins``: the LiDARs' world positions, if the caller has them."""
         n = self.n
+        if origins is None:
+            origins = [sensor_origin(data, body) for body in self.lidar.body_ids]
         out = np.zeros(n, dtype=bool)
         target = pos[n]
-        for i, body in enumerate(self.lidar.body_ids):
-            origin = sensor_origin(data, body)
+        for i, (body, origin) in enumerate(zip(self.lidar.body_ids, origins, strict=True)):
             delta = target - origin
             dist = float(np.linalg.norm(delta))
             if dist > self.config.lidar.r_max:

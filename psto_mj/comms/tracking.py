@@ -1,7 +1,7 @@
 """A batch of constant-velocity Kalman filters, one per (receiver, subject) track.
 
-:class:`TrackBank` holds every track as rows of arrays and fuses a whole batch of measurements
-with vectorised numpy; ``filterpy.kalman.KalmanFilter`` driven with the same F, Q, H, R is the
+:class:`TrackBank` holds every track as a row of one table and fuses a batch of measurements in
+one compiled pass; ``filterpy.kalman.KalmanFilter`` driven with the same F, Q, H, R is the
 reference (``tests/comms/test_comms.py`` checks x and P against it to 1e-9).
 
 State convention (filterpy's ``order_by_dim=False``): ``x = [px, py, pz, vx, vy, vz]``,
@@ -13,8 +13,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 from numpy.typing import ArrayLike
 
 from psto_mj.validation import check_int, check_positive, check_real
@@ -65,14 +69,14 @@ class TrackBank:
     Public, read-only for callers: ``x`` (T, 6) states, ``P`` (T, 6, 6) covariances, ``stamp``
     (T,) time of each track's last accepted measurement (-inf before its first) and
     ``out_of_sequence`` (T,) discarded-measurement counts. ``x`` and ``stamp`` are views of one
-    (T, 10) table, one row per track, so that a batch step is one gather and one scatter.
+    (T, 10) table, one row per track, which one compiled pass updates in place.
 
     The equations are filterpy's (predict ``x = F x``, ``P = F P F' + Q``; update with ``H = I6``,
     ``K = P S^-1``) evaluated in batch. F, Q, R and P0 act identically on x, y and z and never
     couple them, so every covariance is ``P2 ⊗ I3`` for one 2x2 (position, velocity) block per
-    track: that block is what is stored (``P`` assembles the 6x6 view) and the batch step is a
-    few dozen elementwise operations on (M,) arrays (a batched 6x6 ``np.linalg.inv`` alone costs
-    ~13 µs per call here).
+    track: that block is what is stored (``P`` assembles the 6x6 view) and a measurement costs a
+    few dozen scalar operations (2 µs for a batch of 15, against 37 µs for the same formulas as
+    numpy array operations, whose results it reproduces bit for bit).
 
     Checked entry points take ordinary arrays (:meth:`update`, :meth:`set_state`,
     :meth:`predict_to`); the ``*_unchecked`` forms and :meth:`extrapolate` skip the input checks
@@ -155,68 +159,18 @@ class TrackBank:
     def update_unchecked(self, ids: np.ndarray, stamps: np.ndarray, states: np.ndarray) -> np.ndarray:
         """:meth:`update` for arrays that need no checks: ``ids`` (M,) intp in ``[0, num_tracks)``,
         ``stamps`` (M,) and ``states`` (M, 6) finite float64 (pos, then vel)."""
-        ids, s, z = ids, stamps, states
-        m = ids.shape[0]
-        if m == 0:
-            return np.zeros(0, dtype=bool)
-        if not np.count_nonzero(np.bincount(ids) > 1):  # the common case: one batch of distinct tracks
-            return self._update_distinct(ids, s, z)
-        # rank[k] = how many earlier measurements in this call hit the same track; rank r is a
-        # batch of distinct tracks, and rounds r = 0, 1, ... reproduce the sequential order.
-        order = np.argsort(ids, kind="stable")
-        sorted_ids = ids[order]
-        rank = np.empty(m, dtype=np.intp)
-        rank[order] = np.arange(m) - np.searchsorted(sorted_ids, sorted_ids)
-        accepted = np.empty(m, dtype=bool)
-        for r in range(rank.max() + 1):
-            sel = np.flatnonzero(rank == r)
-            accepted[sel] = self._update_distinct(ids[sel], s[sel], z[sel])
+        accepted = np.empty(ids.shape[0], dtype=np.bool_)
+        if ids.shape[0]:
+            _fuse_in_order(
+                self._s,
+                self.out_of_sequence,
+                ids,
+                stamps,
+                states,
+                np.array([self._q_pp, self._q_pv, self._q_vv, self._rp, self._rv, *self._c0]),
+                accepted,
+            )
         return accepted
-
-    def _update_distinct(self, ids: np.ndarray, s: np.ndarray, z: np.ndarray) -> np.ndarray:
-        dt = s - self.stamp.take(ids)  # +inf for uninitialised tracks
-        ok = (dt >= 0.0) & (dt < np.inf)
-        if np.count_nonzero(ok) == ids.shape[0]:
-            self._kalman(ids, s, dt, z)
-            return ok
-        fresh = dt == np.inf
-        late = dt < 0.0
-        self.out_of_sequence[ids[late]] += 1
-        self.set_unchecked(ids[fresh], s[fresh], z[fresh])
-        keep = ~(fresh | late)
-        if keep.any():
-            self._kalman(ids[keep], s[keep], dt[keep], z[keep])
-        return ~late
-
-    def _kalman(self, ids: np.ndarray, s: np.ndarray, dt: np.ndarray, z: np.ndarray) -> None:
-        """Predict by dt and update, for distinct initialised tracks, written out on the 2x2
-        block P2 = [[pp, pv], [pv, vv]] with R2 = diag(rp, rv)."""
-        m = ids.shape[0]
-        row = self._s.take(ids, axis=0)  # (M, 10) copy, updated in place and written back
-        pp, pv, vv = row[:, _PP], row[:, _PV], row[:, _VV]
-        d2 = dt * dt
-        # Predict: P2 = F P2 F' + Q2, F = [[1, dt], [0, 1]].
-        pp = pp + dt * (2.0 * pv + dt * vv) + self._q_pp * (d2 * d2)
-        pv = pv + dt * vv + self._q_pv * (d2 * dt)
-        vv = vv + self._q_vv * d2
-        # Update: S = P2 + R2, K = P2 S^-1, P2 <- (I - K) P2 = R2 S^-1 P2 (filterpy's Joseph form
-        # equals this for the optimal gain; this form is symmetric and positive by construction).
-        pv2 = pv * pv
-        a = pp + self._rp
-        c = vv + self._rv
-        inv_det = 1.0 / (a * c - pv2)
-        k = np.empty((m, 2, 2))  # [[k_pp, k_pv], [k_vp, k_vv]]
-        k[:, 0, 0] = (pp * c - pv2) * inv_det
-        k[:, 0, 1] = pv * (self._rp * inv_det)
-        k[:, 1, 0] = pv * (self._rv * inv_det)
-        k[:, 1, 1] = (vv * a - pv2) * inv_det
-        x = row[:, _X].reshape(m, 2, 3)  # a view: rows position, velocity
-        x[:, 0] += dt[:, None] * x[:, 1]
-        x += k @ (z.reshape(m, 2, 3) - x)  # K2 ⊗ I3: the same gain on all three axes
-        # Posterior R2 S^-1 P2 = (rp k_pp, rv k_pv, rv k_vv) for (pp, pv, vv), as rp k_vp = rv k_pv.
-        row[:, _PP:_T] = k.reshape(m, 4)[:, [0, 1, 3]] * self._post
-        row[:, _T] = s
-        self._s[ids] = row
 
     def set_state(self, track_ids: ArrayLike, stamps: ArrayLike, pos: ArrayLike, vel: ArrayLike) -> None:
         """Overwrite tracks with exact states (x = z, P = P0, time = stamp), no filtering and no
@@ -259,3 +213,70 @@ class TrackBank:
         # Uninitialised tracks have age inf and x = 0; capping the age keeps their position 0, not NaN.
         x[:, :3] += np.minimum(age, 1e300)[:, None] * x[:, 3:]
         return x, age, age <= self.cfg.max_age
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a * b + c rounded once (LLVM's fma)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@numba.njit(cache=True, error_model="numpy")  # x / 0 gives inf or nan, as numpy's did
+def _fuse_in_order(table, out_of_sequence, ids, stamps, z, prm, accepted) -> None:
+    """Fuse measurements one after another (what :meth:`TrackBank.update` promises): a track's
+    first one sets x = z, P = P0; one older than its track is counted and dropped; the rest
+    predict the track by dt and update it, written out on the 2x2 block P2 = [[pp, pv], [pv, vv]]
+    with R2 = diag(rp, rv). ``prm`` = (q_pp, q_pv, q_vv, rp, rv, P0's pp, pv, vv).
+
+    The expressions are those of the batched numpy form this replaces, in its order of operations,
+    so the filters are bit for bit what they were: ``K2 @ (z - x)`` as numpy's matmul computes it
+    (OpenBLAS's kernel: the second product fused onto the first, ``fma(k1, d1, k0 * d0)``)."""
+    q_pp, q_pv, q_vv, rp, rv = prm[0], prm[1], prm[2], prm[3], prm[4]
+    for m in range(ids.shape[0]):
+        row = table[ids[m]]
+        s = stamps[m]
+        dt = s - row[9]  # +inf for an uninitialised track
+        if dt < 0.0:
+            out_of_sequence[ids[m]] += 1
+            accepted[m] = False
+            continue
+        accepted[m] = True
+        if dt == np.inf:
+            for j in range(6):
+                row[j] = z[m, j]
+            row[6], row[7], row[8] = prm[5], prm[6], prm[7]
+            row[9] = s
+            continue
+        pp, pv, vv = row[6], row[7], row[8]
+        d2 = dt * dt
+        # Predict: P2 = F P2 F' + Q2, F = [[1, dt], [0, 1]].
+        pp = pp + dt * (2.0 * pv + dt * vv) + q_pp * (d2 * d2)
+        pv = pv + dt * vv + q_pv * (d2 * dt)
+        vv = vv + q_vv * d2
+        # Update: S = P2 + R2, K = P2 S^-1, P2 <- (I - K) P2 = R2 S^-1 P2 (filterpy's Joseph form
+        # equals this for the optimal gain; this form is symmetric and positive by construction).
+        pv2 = pv * pv
+        a = pp + rp
+        c = vv + rv
+        inv_det = 1.0 / (a * c - pv2)
+        k00 = (pp * c - pv2) * inv_det
+        k01 = pv * (rp * inv_det)
+        k10 = pv * (rv * inv_det)
+        k11 = (vv * a - pv2) * inv_det
+        for j in range(3):  # K2 ⊗ I3: the same gain on all three axes
+            p = row[j] + dt * row[3 + j]
+            v = row[3 + j]
+            d0 = z[m, j] - p
+            d1 = z[m, 3 + j] - v
+            row[j] = p + _fma(k01, d1, k00 * d0)
+            row[3 + j] = v + _fma(k11, d1, k10 * d0)
+        # Posterior R2 S^-1 P2 = (rp k_pp, rv k_pv, rv k_vv) for (pp, pv, vv), as rp k_vp = rv k_pv.
+        row[6], row[7], row[8] = k00 * rp, k01 * rv, k11 * rv
+        row[9] = s

@@ -16,10 +16,42 @@ import numpy as np
 
 
 @numba.njit(cache=True)
-def _cast(origin, dirs, radius, segments, height, floor, out) -> None:
-    """Nearest hit distance per ray (inf if none) with the wall polygon and the floor z=0."""
+def _face_normal_table(segments, out) -> None:
+    """out[k + offset] = (cos, sin) of face k's normal angle ``k * step`` for every k :func:`_cast`
+    visits (offset = ``_offset(segments)``), each evaluated exactly as a scalar call would."""
+    step = 2.0 * math.pi / segments
+    offset = segments // 2 + 3
+    for j in range(out.shape[0]):
+        a = (j - offset) * step
+        out[j, 0] = math.cos(a)
+        out[j, 1] = math.sin(a)
+
+
+_NORMALS: dict[int, np.ndarray] = {}
+
+
+def _face_normals(segments: int) -> np.ndarray:
+    """The normal table of a ``segments``-face wall, built once per face count:
+    looking the normals up instead of evaluating cos and sin in every ray's loop is what makes the
+    cast cheap (about 4x)."""
+    table = _NORMALS.get(segments)
+    if table is None:
+        # Inside, k runs over [k0 - 2, k0 + 3) with |k0| <= segments / 2 (k0 from atan2);
+        # outside, over [0, segments).
+        table = np.empty((segments + segments // 2 + 7, 2))
+        _face_normal_table(segments, table)
+        table.flags.writeable = False
+        _NORMALS[segments] = table
+    return table
+
+
+@numba.njit(cache=True)
+def _cast(origin, dirs, radius, segments, height, floor, normals, out) -> None:
+    """Nearest hit distance per ray (inf if none) with the wall polygon and the floor z=0;
+    ``normals`` is :func:`_face_normals`'s table."""
     ox, oy, oz = origin[0], origin[1], origin[2]
     step = 2.0 * math.pi / segments
+    offset = segments // 2 + 3
     inside = ox * ox + oy * oy < radius * radius
     for i in range(dirs.shape[0]):
         dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
@@ -42,8 +74,7 @@ def _cast(origin, dirs, radius, segments, height, floor, out) -> None:
                 lo, hi = 0, segments
             t_wall = np.inf
             for k in range(lo, hi):
-                a = k * step
-                nx, ny = math.cos(a), math.sin(a)
+                nx, ny = normals[k + offset, 0], normals[k + offset, 1]
                 den = nx * dx + ny * dy
                 if den > 1e-12:
                     t = (radius - (nx * ox + ny * oy)) / den
@@ -72,5 +103,6 @@ def cast_boundary(
     o[1] -= center[1]
     d = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
     out = np.empty(len(d))
-    _cast(o, d, float(radius), int(segments), float(height), bool(floor), out)
+    segments = int(segments)
+    _cast(o, d, float(radius), segments, float(height), bool(floor), _face_normals(segments), out)
     return out

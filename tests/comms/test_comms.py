@@ -265,6 +265,62 @@ def test_batch_filter_matches_filterpy_reference():
     assert rejected.sum() > 100
 
 
+def _numpy_kalman(bank: TrackBank, table: np.ndarray, ids, s, dt, z) -> None:
+    """The batched numpy form of one Kalman step on distinct initialised tracks (the reference
+    the compiled fusion must equal bit for bit: the committed evaluation grids were made with it)."""
+    m = ids.shape[0]
+    row = table[ids]
+    pp, pv, vv = row[:, 6], row[:, 7], row[:, 8]
+    d2 = dt * dt
+    pp = pp + dt * (2.0 * pv + dt * vv) + bank._q_pp * (d2 * d2)
+    pv = pv + dt * vv + bank._q_pv * (d2 * dt)
+    vv = vv + bank._q_vv * d2
+    pv2, a, c = pv * pv, pp + bank._rp, vv + bank._rv
+    inv_det = 1.0 / (a * c - pv2)
+    k = np.empty((m, 2, 2))
+    k[:, 0, 0], k[:, 0, 1] = (pp * c - pv2) * inv_det, pv * (bank._rp * inv_det)
+    k[:, 1, 0], k[:, 1, 1] = pv * (bank._rv * inv_det), (vv * a - pv2) * inv_det
+    x = row[:, :6].reshape(m, 2, 3)
+    x[:, 0] += dt[:, None] * x[:, 1]
+    x += k @ (z.reshape(m, 2, 3) - x)
+    row[:, 6:9] = k.reshape(m, 4)[:, [0, 1, 3]] * [bank._rp, bank._rv, bank._rv]
+    row[:, 9] = s
+    table[ids] = row
+
+
+def _matmul_fuses_like_openblas() -> bool:
+    """Whether numpy's 2x2 @ 2x3 matmul here rounds as ``fma(k1, d1, k0 * d0)`` (OpenBLAS's FMA
+    kernels, as on the machines the grids were made on)."""
+    rng = np.random.default_rng(5)
+    k, d = rng.normal(size=(4000, 2, 2)), rng.normal(size=(4000, 2, 3))
+    plain = k[:, :, :1] * d[:, None, 0] + k[:, :, 1:] * d[:, None, 1]
+    return bool(np.any((k @ d) != plain))
+
+
+@pytest.mark.skipif(not _matmul_fuses_like_openblas(), reason="numpy's matmul does not use FMA here")
+def test_compiled_fusion_is_bitwise_the_batched_numpy_form():
+    cfg = TrackerConfig(accel_std=1.7, position_std=0.04)
+    num = 12
+    bank = TrackBank(num, cfg)
+    table = np.zeros((num, 10))
+    table[:, 9] = -np.inf
+    rng = np.random.default_rng(11)
+    for step in range(300):
+        m = int(rng.integers(0, 10))  # repeated tracks, late and first measurements
+        ids = rng.integers(0, num, size=m).astype(np.intp)
+        stamps = step * DT - rng.uniform(0.0, 0.3, size=m)
+        z = rng.normal(size=(m, 6)) * 4
+        accepted = bank.update_unchecked(ids, stamps, z)
+        for j in range(m):  # the reference, one measurement at a time
+            i, dt = ids[j : j + 1], stamps[j : j + 1] - table[ids[j], 9]
+            assert accepted[j] == (dt[0] >= 0)
+            if dt[0] == np.inf:
+                table[i[0]] = [*z[j], *bank._c0, stamps[j]]
+            elif dt[0] >= 0:
+                _numpy_kalman(bank, table, i, stamps[j : j + 1], dt, z[j : j + 1])
+    assert np.array_equal(bank._s.view(np.int64), table.view(np.int64))
+
+
 def test_out_of_sequence_measurement_is_discarded_and_counted():
     bank = TrackBank(2, TrackerConfig())
     bank.update([0], 1.0, [[1.0, 2.0, 3.0]], [[0.5, 0.0, 0.0]])
