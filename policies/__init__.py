@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from psto_mj.policies.base import Controller
-from psto_mj.policies.heuristics import HEURISTICS
+from psto_mj.policies.heuristics import HEURISTICS, is_heuristic, make_heuristic
 
 LEARNED_NAME = "psto"
 TEACHER_NAME = "teacher"
@@ -21,7 +21,8 @@ def controller_help() -> str:
     """One line for ``--controller`` flags."""
     return (
         f"controller: {', '.join(controller_names())} (the shipped PSTO policy and its privileged-state "
-        "teacher), or a .pt checkpoint / .onnx file"
+        "teacher), a heuristic with parameters (apf@tuned: tuned at 0.8 m/s; apf@FILE.json; "
+        "apf@'{\"spacing_radius\": 5}'), or a .pt checkpoint / .onnx file"
     )
 
 
@@ -29,8 +30,8 @@ def make_controller(name: str | Path) -> Controller:
     """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``, ``psto``, ``teacher``) or
     a policy path."""
     key = str(name)
-    if key.lower() in HEURISTICS:
-        return HEURISTICS[key.lower()]()
+    if is_heuristic(key):
+        return make_heuristic(key)
     from psto_mj.policies.learned import LearnedPolicy
 
     if key.lower() == LEARNED_NAME:

@@ -9,7 +9,12 @@ is how the paper describes them: obstacles "merely as simple repulsive constrain
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -17,6 +22,26 @@ from psto_mj.control.fields import eta_for_unit_force, repulsion, tangent, wall_
 from psto_mj.geometry import unit
 from psto_mj.policies.base import Controller, PursuerView, pursuer_views, world_to_heading
 from psto_mj.tasks.config import TaskConfig
+from psto_mj.validation import check_choice, check_positive, check_real
+
+_MAY_BE_ZERO = ("c_v", "c_f", "c_inter", "spacing_offset", "wall_start", "body_radius")
+"""Weights and offsets that may be 0 (the term or offset switched off)."""
+
+
+def _check_params(params: Any) -> None:
+    """Every numeric field of a parameter dataclass > 0 (>= 0 for :data:`_MAY_BE_ZERO`), and
+    ``damping_sign`` +1 or -1."""
+    owner = type(params).__name__
+    for f in dataclasses.fields(params):
+        value = getattr(params, f.name)
+        if dataclasses.is_dataclass(value):
+            continue  # validated on its own creation
+        if f.name == "damping_sign":
+            check_choice(owner, f.name, value, (1.0, -1.0))
+        elif f.name in _MAY_BE_ZERO:
+            check_real(owner, f.name, value, 0.0, 1e6)
+        else:
+            check_positive(owner, (f.name, value))
 
 
 @dataclass(frozen=True)
@@ -29,6 +54,9 @@ class RepulsionParams:
     """Clearance of unit force, m (|F_r| = 1 at 0.7 m, eta ~ 0.53 m^3)."""
     body_radius: float = 0.32
     """Clearance is measured from this radius (rotor tips), m."""
+
+    def __post_init__(self) -> None:
+        _check_params(self)
 
     @property
     def eta(self) -> float:
@@ -89,6 +117,9 @@ class APFParams:
     """lambda of the spacing law; its zero is at offset + 2 lambda = 2.8 m (the spacing d* ~ 2.8 m)."""
     repulsion: RepulsionParams = field(default_factory=RepulsionParams)
 
+    def __post_init__(self) -> None:
+        _check_params(self)
+
 
 class APFPursuer(_Heuristic):
     """F = F_att + F_rep + F_in at the speed limit; tangent escape from local minima."""
@@ -134,6 +165,9 @@ class AngelaniParams:
     sigma: float = 0.15
     """Width of the sigmoid, m."""
     repulsion: RepulsionParams = field(default_factory=RepulsionParams)
+
+    def __post_init__(self) -> None:
+        _check_params(self)
 
 
 class AngelaniPursuer(_Heuristic):
@@ -196,6 +230,9 @@ class JanosovParams:
     """+1: damping friction (default); -1: the public code's amplifying sign."""
     repulsion: RepulsionParams = field(default_factory=RepulsionParams)
 
+    def __post_init__(self) -> None:
+        _check_params(self)
+
 
 class JanosovPursuer(_Heuristic):
     """v_i = v_chase + v_inter + v_wall + obstacle repulsion, limited to the speed limit."""
@@ -253,4 +290,111 @@ HEURISTICS: dict[str, type[Controller]] = {
     "janosov": JanosovPursuer,
     "hover": HoverController,
 }
-__all__ = ["HEURISTICS", "APFPursuer", "AngelaniPursuer", "HoverController", "JanosovPursuer"]
+PARAMS: dict[str, type] = {"apf": APFParams, "angelani": AngelaniParams, "janosov": JanosovParams}
+"""The heuristics that take parameters, and their parameter dataclasses."""
+TUNED_NAME = "tuned"
+"""``NAME@tuned``: the parameters shipped in ``psto_mj/data/heuristics_tuned.json``."""
+TUNED_FILE = "heuristics_tuned.json"
+TUNED_FORMAT = 1
+
+
+def flat_params(params: Any) -> dict[str, float]:
+    """A parameter dataclass as ``{"field": value, "repulsion.rho0": value, ...}``."""
+    out: dict[str, float] = {}
+    for f in dataclasses.fields(params):
+        value = getattr(params, f.name)
+        if dataclasses.is_dataclass(value):
+            out.update({f"{f.name}.{k}": v for k, v in flat_params(value).items()})
+        else:
+            out[f.name] = float(value)
+    return out
+
+
+def params_from_flat(name: str, values: dict[str, Any]) -> Any:
+    """The parameters of heuristic ``name``: its defaults with ``values`` (dotted keys, as
+    :func:`flat_params` writes them) put in. Unknown keys and non-numbers are errors that list
+    the parameters there are."""
+    if name not in PARAMS:
+        raise ValueError(
+            f"heuristic {name!r} takes no parameters; parameterised: {', '.join(sorted(PARAMS))}"
+        )
+    default = PARAMS[name]()
+    allowed = flat_params(default)
+    nested: dict[str, dict[str, float]] = {}
+    top: dict[str, float] = {}
+    for key, value in values.items():
+        if key not in allowed:
+            raise ValueError(f"{name} has no parameter {key!r}; its parameters: {', '.join(allowed)}")
+        if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
+            raise ValueError(f"{name} parameter {key} must be a finite number, got {value!r}")
+        outer, _, inner = key.partition(".")
+        if inner:
+            nested.setdefault(outer, {})[inner] = float(value)
+        else:
+            top[key] = float(value)
+    for outer, fields in nested.items():
+        top[outer] = dataclasses.replace(getattr(default, outer), **fields)  # type: ignore[assignment]
+    return dataclasses.replace(default, **top)
+
+
+def tuned_params(name: str, source: str | Path = TUNED_NAME) -> dict[str, float]:
+    """Heuristic ``name``'s tuned parameters from a file of ``python -m psto_mj.evaluation.tune``
+    (``tuned``: the shipped one)."""
+    path = (
+        Path(str(resources.files("psto_mj") / "data" / TUNED_FILE))
+        if str(source) == TUNED_NAME
+        else Path(source)
+    )
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"tuned heuristic parameters at {path} are unreadable ({e})") from e
+    if not isinstance(data, dict) or data.get("format") != TUNED_FORMAT:
+        raise ValueError(f"{path} is not a tuned-parameter file of python -m psto_mj.evaluation.tune")
+    entry = data.get("controllers", {}).get(name)
+    if entry is None:
+        raise ValueError(
+            f"{path} has no tuned parameters for {name}; it has {', '.join(data.get('controllers', {}))}"
+        )
+    return dict(entry["params"])
+
+
+def make_heuristic(spec: str) -> Controller:
+    """A heuristic by name, with its defaults (``apf``), parameters as JSON (``apf@{"spacing_radius": 5}``)
+    or from a tuning file (``apf@tuned``, ``apf@FILE.json``)."""
+    name, sep, source = spec.partition("@")
+    name = name.lower()
+    if name not in HEURISTICS:
+        raise ValueError(f"unknown heuristic {name!r}; choose one of {', '.join(sorted(HEURISTICS))}")
+    if not sep:
+        return HEURISTICS[name]()
+    if source.lstrip().startswith("{"):
+        try:
+            values = json.loads(source)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{spec!r}: the parameters after @ are not valid JSON ({e})") from e
+    else:
+        values = tuned_params(name, source)
+    controller = HEURISTICS[name](params_from_flat(name, values))  # type: ignore[call-arg]
+    controller.name = spec if source.lstrip().startswith("{") else f"{name}@{source}"
+    return controller
+
+
+def is_heuristic(spec: str) -> bool:
+    """Whether ``spec`` names a heuristic (with or without ``@`` parameters)."""
+    return spec.partition("@")[0].lower() in HEURISTICS
+
+
+__all__ = [
+    "HEURISTICS",
+    "PARAMS",
+    "APFPursuer",
+    "AngelaniPursuer",
+    "HoverController",
+    "JanosovPursuer",
+    "flat_params",
+    "is_heuristic",
+    "make_heuristic",
+    "params_from_flat",
+    "tuned_params",
+]

@@ -164,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _controller_specs(parser: argparse.ArgumentParser, values: list[str]) -> list[ControllerSpec]:
     """Build each controller once here, so that a bad name or file fails before any episode runs."""
     from psto_mj.policies import controller_names, make_controller
-    from psto_mj.policies.heuristics import HEURISTICS
+    from psto_mj.policies.heuristics import TUNED_NAME, is_heuristic
     from psto_mj.tasks.config import TaskConfig
 
     names = [v.strip() for text in values for v in text.split(",")]
@@ -177,16 +177,25 @@ def _controller_specs(parser: argparse.ArgumentParser, values: list[str]) -> lis
             ctrl = make_controller(name)
         except (ValueError, OSError, KeyError) as err:  # PolicyLoadError is a ValueError
             fail(parser, f"--controller {name}: {err}")
-        learned = name.lower() not in HEURISTICS
+        learned = not is_heuristic(name)
         path = learned and name.lower() not in controller_names()
-        label = Path(name).stem if path else name.lower()
+        base, at, params = name.partition("@")
+        if path:
+            label = Path(name).stem
+        elif not at:
+            label = name.lower()
+        elif params == TUNED_NAME or params.lstrip().startswith("{"):
+            label = f"{base.lower()}@{TUNED_NAME if params == TUNED_NAME else 'params'}"
+        else:  # a tuning file: workers may run in another directory, or on another machine
+            params = str(Path(params).resolve())
+            label = f"{base.lower()}@{Path(params).stem}"
         while label in {s.label for s in specs}:
             label += "'"
         psto = getattr(ctrl, "psto", None)
         # A policy perceives through the PSTO grid it was trained with, whatever the default is.
         own = {"psto": dataclasses.asdict(psto)} if learned and psto and psto != TaskConfig().psto else {}
-        source = str(Path(name).resolve()) if path else name.lower()
-        specs.append(ControllerSpec(label, source, paper_column(name, learned), json.dumps(own)))
+        source = str(Path(name).resolve()) if path else f"{base.lower()}@{params}" if at else name.lower()
+        specs.append(ControllerSpec(label, source, paper_column(base, learned), json.dumps(own)))
     return specs
 
 

@@ -141,7 +141,7 @@ def run_grid(
     """
     from tqdm import tqdm
 
-    from psto_mj.policies.heuristics import HEURISTICS
+    from psto_mj.policies.heuristics import is_heuristic
 
     ov = json.dumps(overrides or {}, sort_keys=True)
     # Condition-major, so that the controllers of a condition reuse a worker's environment.
@@ -154,7 +154,7 @@ def run_grid(
     total = episodes * len(conditions) * len(controllers)
     bar = tqdm(total=total, unit="ep", disable=not progress, smoothing=0.05, file=sys.stderr)
     # Heuristics never touch torch: importing it would only slow every worker's start.
-    learned = any(c.source not in HEURISTICS for c in controllers)
+    learned = any(not is_heuristic(c.source) for c in controllers)
     init = single_threaded_torch if learned else None
     records: list[EpisodeRecord] = []
     try:

@@ -198,3 +198,24 @@ def test_module_entry_point_exits_2_without_traceback(tmp_path: Path) -> None:
     )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "error: --speeds: empty list" in proc.stderr
+
+
+def test_a_heuristic_with_tuned_parameters_is_its_own_row_beside_the_paper_column(tmp_path: Path) -> None:
+    """``apf@FILE`` runs APF with the file's parameters under the label ``apf@<stem>``, compared
+    with the paper's APF column; different parameters give a different row than the defaults."""
+    tuned = tmp_path / "mine.json"
+    params = {"spacing_radius": 3.0, "repulsion.rho0": 1.0, "repulsion.rho_unit": 0.3}
+    tuned.write_text(json.dumps({"format": 1, "controllers": {"apf": {"params": params}}}))
+    grid = ["--speeds", "0.8", "--obstacles", "3", "--episodes", "4", "--workers", "1", *SHORT[:-1]]
+    out = _run(tmp_path, "t", "--controller", f"apf,apf@{tuned}", *grid, "--compare", "--quiet")
+    rows = [r.split(",") for r in (out / "results.csv").read_text().splitlines()[1:]]
+    assert [r[0] for r in rows] == ["apf", "apf@mine"]
+    run = json.loads((out / "run.json").read_text())
+    assert [c["paper"] for c in run["controllers"]] == ["APF", "APF"]
+    assert run["controllers"][1]["source"] == f"apf@{tuned.resolve()}"
+    records = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    returns = {
+        name: [r["episode_return"] for r in records if r["controller"] == name]
+        for name in ("apf", "apf@mine")
+    }
+    assert returns["apf"] != returns["apf@mine"]

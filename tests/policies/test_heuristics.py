@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -12,13 +13,17 @@ from psto_mj.perception.psto import DEFAULT_CONFIG, encode
 from psto_mj.policies import make_controller
 from psto_mj.policies.base import lidar_obstacles
 from psto_mj.policies.heuristics import (
+    PARAMS,
     AngelaniPursuer,
     APFPursuer,
     HoverController,
     JanosovParams,
     JanosovPursuer,
+    flat_params,
+    params_from_flat,
 )
 from psto_mj.tasks.config import TaskConfig
+from psto_mj.validation import ConfigError
 
 V_MAX = 0.8
 
@@ -194,3 +199,35 @@ def test_with_perception_off_heuristics_see_the_true_boxes():
         # each point lies on its box's boundary: one coordinate at a face
         on_face = np.isclose(np.abs(view.obstacles - boxes).max(axis=1), half, atol=1e-5)
         assert on_face.all()
+
+
+def test_parameters_from_json_and_from_a_tuning_file_reach_the_formulas(tmp_path):
+    """``janosov@{...}`` and ``janosov@FILE`` build the controller with those parameters: with the
+    friction turned up, the command is the hand-computed one of the friction test above."""
+    obs = observation([(0.0, 0.0)], (2.0, 0.0), vels=[(0.0, 0.8)])
+    expected = V_MAX * np.array([1.0, -0.4]) / math.hypot(1.0, 0.4)
+    inline = make_controller('janosov@{"c_v": 2.0}')
+    file = tmp_path / "tuned.json"
+    file.write_text(json.dumps({"format": 1, "controllers": {"janosov": {"params": {"c_v": 2.0}}}}))
+    for c in (inline, make_controller(f"janosov@{file}")):
+        c.reset(TaskConfig(num_pursuers=1, num_obstacles=0, evader_speed=1.0))
+        np.testing.assert_allclose(c.act(obs)[0], expected, atol=1e-9)
+    default = controller(JanosovPursuer)
+    assert not np.allclose(default.act(obs)[0], expected)
+
+
+def test_flat_parameters_round_trip_and_bad_ones_are_named():
+    for name, cls in PARAMS.items():
+        flat = flat_params(cls())
+        assert flat_params(params_from_flat(name, flat)) == flat
+    assert params_from_flat("apf", {"repulsion.rho0": 1.5}).repulsion.rho0 == 1.5
+    with pytest.raises(ValueError, match="no parameter 'rho0'.*repulsion.rho0"):
+        params_from_flat("apf", {"rho0": 1.5})
+    with pytest.raises(ConfigError, match="spacing_radius must be a finite number > 0"):
+        make_controller('apf@{"spacing_radius": -1}')
+    with pytest.raises(ValueError, match="not valid JSON"):
+        make_controller("apf@{oops")
+    with pytest.raises(ValueError, match="takes no parameters"):
+        make_controller('hover@{"a": 1}')
+    with pytest.raises(ValueError, match="unreadable"):
+        make_controller("apf@/no/such/file.json")
