@@ -42,7 +42,8 @@ class Rate:
 
 
 def read_rates(directory: Path) -> dict[Cell, Rate]:
-    """Success rates of ``directory/results.csv`` by (controller, speed, obstacles, team size)."""
+    """Success rates of ``directory/results.csv`` by (controller, speed, obstacles, team size); a
+    heuristic with parameters (``apf@tuned``) counts as its controller (``apf``)."""
     path = directory / "results.csv"
     if not path.is_file():
         raise FileNotFoundError(f"{path} does not exist (an output directory of python -m psto_mj.evaluate)")
@@ -53,12 +54,19 @@ def read_rates(directory: Path) -> dict[Cell, Rate]:
         raise ValueError(
             f"{path} is not a results.csv of python -m psto_mj.evaluate (columns {sorted(need)})"
         )
-    return {
-        (r["controller"], float(r["speed"]), int(r["obstacles"]), int(r["team_size"])): Rate(
-            *(100 * float(r[k]) for k in ("success_rate", "sr_ci_low", "sr_ci_high"))
+    out: dict[Cell, Rate] = {}
+    for r in rows:
+        # A heuristic with other parameters (apf@tuned) is the same controller of the paper's.
+        cell = (
+            r["controller"].partition("@")[0],
+            float(r["speed"]),
+            int(r["obstacles"]),
+            int(r["team_size"]),
         )
-        for r in rows
-    }
+        if cell in out:
+            raise ValueError(f"{path} has two rows for {cell[0]} at {cell[1]} m/s, {cell[2]} obstacles")
+        out[cell] = Rate(*(100 * float(r[k]) for k in ("success_rate", "sr_ci_low", "sr_ci_high")))
+    return out
 
 
 @dataclass(frozen=True)

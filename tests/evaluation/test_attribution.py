@@ -62,3 +62,12 @@ def test_cli_writes_the_table_and_rejects_bad_input(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main([str(base), "--arm", f"o={other}"])
     assert "has no cell of the base" in capsys.readouterr().err
+
+
+def test_a_tuned_heuristic_counts_as_its_controller_and_duplicates_are_refused(tmp_path):
+    tuned = [(f"{c}@tuned", *rest) for c, *rest in ARM]
+    rates = read_rates(write_results(tmp_path / "tuned", tuned))
+    assert rates == read_rates(write_results(tmp_path / "plain", ARM))
+    both = write_results(tmp_path / "both", ARM + tuned)
+    with pytest.raises(ValueError, match="two rows for apf at 0.8 m/s, 0 obstacles"):
+        read_rates(both)
