@@ -41,6 +41,7 @@ from psto_mj.evaluation.parallel import BACKENDS, Backend
 from psto_mj.evaluation.plots import write_plots
 from psto_mj.evaluation.report import (
     CSV_COLUMNS,
+    PROTOCOLS,
     read_run,
     run_metadata,
     write_csv,
@@ -136,6 +137,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --backend ray: the cluster's head (ray start --head), or auto "
         "(default: start a local Ray instance with --workers CPUs)",
     )
+    p.add_argument(
+        "--protocol",
+        choices=sorted(PROTOCOLS),
+        default="onboard",
+        help="onboard: every controller on its own sensing; paper: heuristics on exact states and "
+        "the true obstacle boxes, as classical heuristics are usually evaluated (default: %(default)s)",
+    )
     p.add_argument("--out", type=Path, metavar="DIR", help="output directory (required)")
     p.add_argument("--compare", action="store_true", help="all controllers side by side in one table")
     p.add_argument("--seed", type=int, default=0, help="base seed of the episode layouts, >= 0 (default: 0)")
@@ -161,8 +169,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _controller_specs(parser: argparse.ArgumentParser, values: list[str]) -> list[ControllerSpec]:
-    """Build each controller once here, so that a bad name or file fails before any episode runs."""
+def _controller_specs(
+    parser: argparse.ArgumentParser, values: list[str], protocol: str = "onboard"
+) -> list[ControllerSpec]:
+    """Build each controller once here, so that a bad name or file fails before any episode runs;
+    ``protocol`` ``paper`` switches the heuristics' perception off (:data:`PROTOCOLS`)."""
     from psto_mj.policies import controller_names, make_controller
     from psto_mj.policies.heuristics import TUNED_NAME, is_heuristic
     from psto_mj.tasks.config import TaskConfig
@@ -194,6 +205,8 @@ def _controller_specs(parser: argparse.ArgumentParser, values: list[str]) -> lis
         psto = getattr(ctrl, "psto", None)
         # A policy perceives through the PSTO grid it was trained with, whatever the default is.
         own = {"psto": dataclasses.asdict(psto)} if learned and psto and psto != TaskConfig().psto else {}
+        if protocol == "paper" and not learned:
+            own = {"perception": False}
         source = str(Path(name).resolve()) if path else f"{base.lower()}@{params}" if at else name.lower()
         specs.append(ControllerSpec(label, source, paper_column(base, learned), json.dumps(own)))
     return specs
@@ -268,7 +281,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.episode_steps is not None:
         overrides["episode_steps"] = args.episode_steps
     conds = _conditions(parser, args, overrides)
-    specs = _controller_specs(parser, args.controller)
+    specs = _controller_specs(parser, args.controller, args.protocol)
     if args.out is None:
         fail(parser, "--out: give the output directory, e.g. --out results/eval")
 
@@ -293,6 +306,7 @@ def main(argv: list[str] | None = None) -> None:
         wall_s=wall,
         n_records=len(records),
         backend=backend.name,
+        protocol=args.protocol,
     )
     out: Path = args.out
     write_outputs(out, run, specs, conds, records)

@@ -137,6 +137,7 @@ def _settings(run: dict[str, Any], specs: Sequence[ControllerSpec], conds: Seque
         ("episodes per condition, seed", f"{run['episodes']}, {run['seed']}"),
         ("time limit", f"{steps} policy steps ({steps * run['control_dt']:g} s)"),
         ("task overrides", ", ".join(f"{k}={v}" for k, v in run["overrides"].items()) or "none"),
+        ("protocol", PROTOCOLS[run.get("protocol", "onboard")]),
         ("workers, wall-clock", f"{_workers(run)}, {wall:.0f} s ({run['episodes_per_s']:.2f} episodes/s)"),
         ("psto_mj version", run["version"]),
     ]
@@ -252,6 +253,14 @@ def version() -> str:
     return f"{psto_mj.__version__} (git {rev.stdout.strip()}{note})"
 
 
+PROTOCOLS = {
+    "onboard": "every controller on its own sensing (LiDAR, radio link, Kalman filters)",
+    "paper": "heuristics on exact states and the true obstacle boxes (perception off); learned "
+    "policies on their own sensing",
+}
+"""``--protocol`` settings of the evaluation and what they mean."""
+
+
 def run_metadata(
     command: str,
     specs: Sequence[ControllerSpec],
@@ -265,6 +274,7 @@ def run_metadata(
     wall_s: float,
     n_records: int,
     backend: str = "local",
+    protocol: str = "onboard",
 ) -> dict[str, Any]:
     """``run.json``: what the report needs besides the episodes (settings, timing, version)."""
     from psto_mj.tasks import make_config
@@ -272,7 +282,11 @@ def run_metadata(
     cfg = make_config(**overrides)
     return {
         "command": command,
-        "controllers": [{"label": s.label, "source": s.source, "paper": s.paper} for s in specs],
+        "controllers": [
+            {"label": s.label, "source": s.source, "paper": s.paper}
+            | ({"task_overrides": json.loads(s.task_overrides)} if s.task_overrides != "{}" else {})
+            for s in specs
+        ],
         "conditions": [dataclasses.astuple(c) for c in conds],
         "episodes": episodes,
         "seed": seed,
@@ -282,6 +296,7 @@ def run_metadata(
         "control_dt": cfg.control_dt,
         "workers": workers,
         "backend": backend,
+        "protocol": protocol,
         "wall_s": wall_s,
         "episodes_per_s": n_records / wall_s,
         "version": version(),
@@ -306,6 +321,9 @@ def read_run(
     run = json.loads((src / "run.json").read_text())
     lines = (src / "episodes.jsonl").read_text().splitlines()
     records = [EpisodeRecord(**json.loads(line)) for line in lines if line.strip()]
-    specs = [ControllerSpec(s["label"], s["source"], s["paper"]) for s in run["controllers"]]
+    specs = [
+        ControllerSpec(s["label"], s["source"], s["paper"], json.dumps(s.get("task_overrides", {})))
+        for s in run["controllers"]
+    ]
     conds = [Condition(*c) for c in run["conditions"]]
     return run, specs, conds, records

@@ -219,3 +219,26 @@ def test_a_heuristic_with_tuned_parameters_is_its_own_row_beside_the_paper_colum
         for name in ("apf", "apf@mine")
     }
     assert returns["apf"] != returns["apf@mine"]
+
+
+def test_paper_protocol_gives_heuristics_exact_states_and_leaves_learned_policies_alone(
+    tmp_path: Path, tiny_policies: tuple[Path, Path]
+) -> None:
+    """``--protocol paper`` = perception off for the heuristics only: APF's episodes equal a run
+    with ``--override perception=false``, a policy's equal the onboard run's."""
+    onnx = str(tiny_policies[0])
+    grid = ["--speeds", "0.8", "--obstacles", "3", "--episodes", "3", "--workers", "1", *SHORT]
+
+    def episodes(out: Path, name: str) -> list[dict]:
+        lines = (out / "episodes.jsonl").read_text().splitlines()
+        return [r for r in map(json.loads, lines) if r["controller"] == name]
+
+    paper = _run(tmp_path, "paper", "--controller", f"apf,{onnx}", "--protocol", "paper", *grid)
+    truth = _run(tmp_path, "truth", "--controller", "apf", "--override", "perception=false", *grid)
+    onboard = _run(tmp_path, "onboard", "--controller", f"apf,{onnx}", *grid)
+    assert episodes(paper, "apf") == episodes(truth, "apf") != episodes(onboard, "apf")
+    assert episodes(paper, "tiny") == episodes(onboard, "tiny")
+    run = json.loads((paper / "run.json").read_text())
+    assert run["protocol"] == "paper"
+    assert run["controllers"][0]["task_overrides"] == {"perception": False}
+    assert "heuristics on exact states" in (paper / "report.md").read_text()
