@@ -5,11 +5,11 @@
 Two configurations of the composer pursuit task (4 pursuers + evader, 9 obstacles):
 
 - ``flight``: perception off (no LiDAR, link or PSTO); the floor is ``substeps`` raw
-  ``mujoco.mj_step`` calls on the same model and state. The target: composer +
-  controllers + evader + rewards cost at most 1.5x that floor.
+  ``mujoco.mj_step`` calls on the same model and state. Composer, the flight controllers, the
+  evader and the rewards come on top; reported against 1.5x.
 - ``full``: LiDAR, radio link, Kalman filters, prediction and PSTO on; the floor adds the bare
   ray casts (``mj_multiRay`` of every pursuer's pattern against all geoms, the wall included).
-  Target: at most 1.5x.
+  Target: at most 1.2x.
 
 The process pins itself to one core, so the figures are single-core. Environment and floor are
 timed in alternating blocks; the table gives medians over blocks (the ratio is the median of the
@@ -27,6 +27,9 @@ import numpy as np
 
 from psto_mj.tasks import make_env
 from psto_mj.tasks.lidar import lidar_origins
+
+
+TARGETS = {"flight": 1.5, "full": 1.2}
 
 
 def _time_env(env, steps: int, rng: np.random.Generator) -> float:
@@ -118,9 +121,10 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for name, per_step, floor, ratio in rows:
         label = "physics (substeps x mj_step)" if name == "flight" else "physics + bare ray casts"
+        target = TARGETS[name]
         print(
             f"| {name} (floor: {label}) | {per_step * 1e6:.0f} | {1 / per_step:.0f} | {floor * 1e6:.0f} | "
-            f"{ratio:.2f} | <= 1.5 |"
+            f"{ratio:.2f} | <= {target} |"
         )
 
 
