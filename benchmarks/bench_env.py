@@ -28,7 +28,6 @@ import numpy as np
 from psto_mj.tasks import make_env
 from psto_mj.tasks.lidar import lidar_origins
 
-
 TARGETS = {"flight": 1.5, "full": 1.2}
 
 
