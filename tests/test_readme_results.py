@@ -30,3 +30,20 @@ def test_readme_table_matches_the_committed_results(args):
     assert text in (ROOT / "README.md").read_text(), (
         f"README is out of date: paste `python scripts/readme_tables.py {' '.join(args)}`"
     )
+
+
+CAUSE_ARMS = ("truth=results/heuristics_2v1_truth", "link=results/heuristics_2v1_ideal_link")
+CAUSE_ARMS += ("tuned=results/heuristics_2v1_tuned",)
+
+
+def test_readme_cause_study_is_the_committed_attribution():
+    """The README's cause-study table is what the attribution tool makes of the committed arms."""
+    arms = [a for arm in CAUSE_ARMS for a in ("--arm", arm)]
+    cmd = [sys.executable, "-m", "psto_mj.evaluation.attribution", "results/heuristics_2v1", *arms]
+    text = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT).stdout.strip()
+    assert text.count("\n| ") >= 20  # the cells more than 15 pp from the paper
+    assert text in (ROOT / "README.md").read_text(), (
+        "README is out of date: paste `python -m psto_mj.evaluation.attribution results/heuristics_2v1 "
+        + " ".join(arms)
+        + "`"
+    )
