@@ -33,7 +33,7 @@ def test_readme_table_matches_the_committed_results(args):
 
 
 CAUSE_ARMS = ("truth=results/heuristics_2v1_truth", "link=results/heuristics_2v1_ideal_link")
-CAUSE_ARMS += ("tuned=results/heuristics_2v1_tuned",)
+CAUSE_ARMS += ("tuned=results/heuristics_2v1_tuned", "evader=results/heuristics_2v1_evader_sense18")
 
 
 def test_readme_cause_study_is_the_committed_attribution():
