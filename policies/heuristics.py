@@ -359,16 +359,29 @@ def tuned_params(name: str, source: str | Path = TUNED_NAME) -> dict[str, float]
     return dict(entry["params"])
 
 
+def split_spec(spec: str) -> tuple[str, str, str]:
+    """``(name, kind, source)`` of a heuristic spec: the lower-case name; kind ``""`` (defaults,
+    ``apf``), ``"json"`` (``apf@{...}``), ``"tuned"`` (``apf@tuned``) or ``"file"``
+    (``apf@FILE.json``); source is what follows the ``@``."""
+    name, sep, source = spec.partition("@")
+    if not sep:
+        kind = ""
+    elif source.lstrip().startswith("{"):
+        kind = "json"
+    else:
+        kind = "tuned" if source == TUNED_NAME else "file"
+    return name.lower(), kind, source
+
+
 def make_heuristic(spec: str) -> Controller:
     """A heuristic by name, with its defaults (``apf``), parameters as JSON (``apf@{"spacing_radius": 5}``)
     or from a tuning file (``apf@tuned``, ``apf@FILE.json``)."""
-    name, sep, source = spec.partition("@")
-    name = name.lower()
+    name, kind, source = split_spec(spec)
     if name not in HEURISTICS:
         raise ValueError(f"unknown heuristic {name!r}; choose one of {', '.join(sorted(HEURISTICS))}")
-    if not sep:
+    if not kind:
         return HEURISTICS[name]()
-    if source.lstrip().startswith("{"):
+    if kind == "json":
         try:
             values = json.loads(source)
         except json.JSONDecodeError as e:
@@ -376,13 +389,13 @@ def make_heuristic(spec: str) -> Controller:
     else:
         values = tuned_params(name, source)
     controller = HEURISTICS[name](params_from_flat(name, values))  # type: ignore[call-arg]
-    controller.name = spec if source.lstrip().startswith("{") else f"{name}@{source}"
+    controller.name = spec if kind == "json" else f"{name}@{source}"
     return controller
 
 
 def is_heuristic(spec: str) -> bool:
     """Whether ``spec`` names a heuristic (with or without ``@`` parameters)."""
-    return spec.partition("@")[0].lower() in HEURISTICS
+    return split_spec(spec)[0] in HEURISTICS
 
 
 __all__ = [
@@ -396,5 +409,6 @@ __all__ = [
     "is_heuristic",
     "make_heuristic",
     "params_from_flat",
+    "split_spec",
     "tuned_params",
 ]

@@ -265,11 +265,10 @@ class LearnedPolicy(Controller):
         import onnx
 
         sibling = self.path.with_suffix(".onnx")
-        digest = _sha256(self.path)
         if sibling.is_file():
             with contextlib.suppress(Exception):  # unreadable or foreign: export instead
                 model = onnx.load(str(sibling))
-                if (_onnx_info(model) or {}).get("source_sha256") == digest:
+                if (_onnx_info(model) or {}).get("source_sha256") == _sha256(self.path):
                     self._session = _session(model)
                     return
         self._session = _session(self._onnx_model())

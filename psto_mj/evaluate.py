@@ -175,7 +175,7 @@ def _controller_specs(
     """Build each controller once here, so that a bad name or file fails before any episode runs;
     ``protocol`` ``paper`` switches the heuristics' perception off (:data:`PROTOCOLS`)."""
     from psto_mj.policies import controller_names, make_controller
-    from psto_mj.policies.heuristics import TUNED_NAME, is_heuristic
+    from psto_mj.policies.heuristics import is_heuristic, split_spec
     from psto_mj.tasks.config import TaskConfig
 
     names = [v.strip() for text in values for v in text.split(",")]
@@ -190,16 +190,16 @@ def _controller_specs(
             fail(parser, f"--controller {name}: {err}")
         learned = not is_heuristic(name)
         path = learned and name.lower() not in controller_names()
-        base, at, params = name.partition("@")
+        base, kind, params = split_spec(name)
         if path:
             label = Path(name).stem
-        elif not at:
+        elif not kind:
             label = name.lower()
-        elif params == TUNED_NAME or params.lstrip().startswith("{"):
-            label = f"{base.lower()}@{TUNED_NAME if params == TUNED_NAME else 'params'}"
+        elif kind != "file":
+            label = f"{base}@{'params' if kind == 'json' else params}"
         else:  # a tuning file: workers may run in another directory, or on another machine
             params = str(Path(params).resolve())
-            label = f"{base.lower()}@{Path(params).stem}"
+            label = f"{base}@{Path(params).stem}"
         while label in {s.label for s in specs}:
             label += "'"
         psto = getattr(ctrl, "psto", None)
@@ -207,7 +207,7 @@ def _controller_specs(
         own = {"psto": dataclasses.asdict(psto)} if learned and psto and psto != TaskConfig().psto else {}
         if protocol == "paper" and not learned:
             own = {"perception": False}
-        source = str(Path(name).resolve()) if path else f"{base.lower()}@{params}" if at else name.lower()
+        source = str(Path(name).resolve()) if path else f"{base}@{params}" if kind else name.lower()
         specs.append(ControllerSpec(label, source, paper_column(base, learned), json.dumps(own)))
     return specs
 

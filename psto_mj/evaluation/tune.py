@@ -20,6 +20,7 @@ import csv
 import dataclasses
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -107,18 +108,16 @@ def tune(
 ) -> dict[str, list[Trial]]:
     """Every heuristic's trials, best first, from one grid run over all of them."""
     rng = np.random.default_rng(search_seed)
-    drawn = {name: draw_trials(name, trials, rng) for name in names}
+    drawn = [(name, k, values) for name in names for k, values in enumerate(draw_trials(name, trials, rng))]
     specs = [
         ControllerSpec(f"{name}#{k}", f"{name}@{json.dumps(values, sort_keys=True)}")
-        for name, sets in drawn.items()
-        for k, values in enumerate(sets)
+        for name, k, values in drawn
     ]
     records = run_grid(specs, conditions, episodes, base_seed=seed, workers=workers, progress=progress)
     scores = score(specs, conditions, summarize(specs, conditions, records))
     out: dict[str, list[Trial]] = {name: [] for name in names}
-    for spec, (sr, ct) in zip(specs, scores, strict=True):
-        name, _, k = spec.label.partition("#")
-        out[name].append(Trial(name, int(k), drawn[name][int(k)], sr, ct))
+    for (name, k, values), (sr, ct) in zip(drawn, scores, strict=True):
+        out[name].append(Trial(name, k, values, sr, ct))
     return {name: sorted(ts, key=Trial.key) for name, ts in out.items()}
 
 
@@ -192,7 +191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             make_config(c.team_size, c.obstacles, c.speed)
     except ValueError as e:
         fail(parser, f"--speed / --obstacles / --team-size: {e}")
-    workers = args.workers or len(__import__("os").sched_getaffinity(0))
+    workers = args.workers or len(os.sched_getaffinity(0))
     t0 = time.perf_counter()
     results = tune(names, conditions, args.episodes, args.trials, args.seed, args.search_seed, workers, True)
     meta = {
