@@ -252,6 +252,10 @@ class Lidar:
         self.frame = 0
         self.noise = [LidarNoise.sample(self.cfg, rng) for _ in self.body_ids]
 
+    def origins(self, data: mujoco.MjData) -> list[np.ndarray]:
+        """Each drone's LiDAR world position (:func:`sensor_origin`; needs kinematics)."""
+        return [sensor_origin(data, body) for body in self.body_ids]
+
     def directions(self) -> np.ndarray:
         """Sensor-frame ray directions of the current frame."""
         return self._grid if self._grid is not None else livox_pattern(self.cfg, self.frame)
@@ -265,13 +269,14 @@ class Lidar:
     ) -> tuple[list[np.ndarray], np.ndarray]:
         """One frame for every drone: sensor-frame clouds (list of (Ni, 3) float32) and each
         drone's minimum measured range (inf when it saw nothing). ``origins``: each sensor's
-        world position if the caller has it (:func:`sensor_origin`)."""
+        world position if the caller has it (:meth:`origins`)."""
         dirs = self.directions()
         r_max = self.cfg.r_max
+        origins = self.origins(data) if origins is None else origins
         clouds, min_range = [], np.full(len(self.body_ids), np.inf)
         for i, body in enumerate(self.body_ids):
             rot = data.xmat[body].reshape(3, 3)
-            origin = sensor_origin(data, body) if origins is None else origins[i]
+            origin = origins[i]
             world_dirs = dirs @ rot.T
             mujoco.mj_multiRay(
                 model,

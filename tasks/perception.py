@@ -18,7 +18,7 @@ from psto_mj.geometry import quat_to_mat
 from psto_mj.perception.pipeline import IntentEncoder, proprio_vector
 from psto_mj.tasks.config import TaskConfig
 from psto_mj.tasks.kernels import planar_clearance
-from psto_mj.tasks.lidar import Lidar, lidar_origins, sensor_origin
+from psto_mj.tasks.lidar import Lidar, lidar_origins
 from psto_mj.tasks.state import DroneStates, Percept
 
 LOS_GEOMGROUP = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
@@ -68,7 +68,7 @@ class Perception:
             return self._ground_truth(pos, vel, obstacles)
 
         # Each LiDAR's world position, shared by the scan and the line-of-sight test.
-        origins = [sensor_origin(data, body) for body in self.lidar.body_ids]
+        origins = self.lidar.origins(data)
         if cfg.lidar.enabled:
             clouds, min_range = self.lidar.scan(model, data, rng, origins)
         else:
@@ -139,7 +139,7 @@ class Perception:
         obstacle. ``origins``: the LiDARs' world positions, if the caller has them."""
         n = self.n
         if origins is None:
-            origins = [sensor_origin(data, body) for body in self.lidar.body_ids]
+            origins = self.lidar.origins(data)
         out = np.zeros(n, dtype=bool)
         target = pos[n]
         for i, (body, origin) in enumerate(zip(self.lidar.body_ids, origins, strict=True)):

@@ -92,8 +92,9 @@ class TrackBank:
         q = cfg.accel_std**2
         self._q_pp, self._q_pv, self._q_vv = q * _Q1[0, 0], q * _Q1[0, 1], q * _Q1[1, 1]
         self._rp, self._rv = cfg.position_std**2, cfg.velocity_std**2  # per-axis R = diag(rp, rv)
-        self._post = np.array([self._rp, self._rv, self._rv])
         self._c0 = np.array([cfg.initial_position_std**2, 0.0, cfg.initial_velocity_std**2])
+        # What the compiled fusion takes (see _fuse_in_order), built once.
+        self._prm = np.array([self._q_pp, self._q_pv, self._q_vv, self._rp, self._rv, *self._c0])
         self._s = np.zeros((self.num_tracks, _NSTATE))
         self._s[:, _T] = -np.inf
         self.x = self._s[:, _X]
@@ -167,7 +168,7 @@ class TrackBank:
                 ids,
                 stamps,
                 states,
-                np.array([self._q_pp, self._q_pv, self._q_vv, self._rp, self._rv, *self._c0]),
+                self._prm,
                 accepted,
             )
         return accepted
@@ -242,7 +243,7 @@ def _fuse_in_order(table, out_of_sequence, ids, stamps, z, prm, accepted) -> Non
     for m in range(ids.shape[0]):
         row = table[ids[m]]
         s = stamps[m]
-        dt = s - row[9]  # +inf for an uninitialised track
+        dt = s - row[_T]  # +inf for an uninitialised track
         if dt < 0.0:
             out_of_sequence[ids[m]] += 1
             accepted[m] = False
@@ -251,10 +252,10 @@ def _fuse_in_order(table, out_of_sequence, ids, stamps, z, prm, accepted) -> Non
         if dt == np.inf:
             for j in range(6):
                 row[j] = z[m, j]
-            row[6], row[7], row[8] = prm[5], prm[6], prm[7]
-            row[9] = s
+            row[_PP], row[_PV], row[_VV] = prm[5], prm[6], prm[7]
+            row[_T] = s
             continue
-        pp, pv, vv = row[6], row[7], row[8]
+        pp, pv, vv = row[_PP], row[_PV], row[_VV]
         d2 = dt * dt
         # Predict: P2 = F P2 F' + Q2, F = [[1, dt], [0, 1]].
         pp = pp + dt * (2.0 * pv + dt * vv) + q_pp * (d2 * d2)
@@ -278,5 +279,5 @@ def _fuse_in_order(table, out_of_sequence, ids, stamps, z, prm, accepted) -> Non
             row[j] = p + _fma(k01, d1, k00 * d0)
             row[3 + j] = v + _fma(k11, d1, k10 * d0)
         # Posterior R2 S^-1 P2 = (rp k_pp, rv k_pv, rv k_vv) for (pp, pv, vv), as rp k_vp = rv k_pv.
-        row[6], row[7], row[8] = k00 * rp, k01 * rv, k11 * rv
-        row[9] = s
+        row[_PP], row[_PV], row[_VV] = k00 * rp, k01 * rv, k11 * rv
+        row[_T] = s

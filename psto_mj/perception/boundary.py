@@ -16,11 +16,18 @@ import numpy as np
 
 
 @numba.njit(cache=True)
+def _offset(segments):
+    """Row of face 0 in the normal table. Inside, :func:`_cast` visits faces k0 - 2 .. k0 + 2
+    with |k0| <= segments / 2 (k0 from atan2); outside, faces 0 .. segments - 1."""
+    return segments // 2 + 3
+
+
+@numba.njit(cache=True)
 def _face_normal_table(segments, out) -> None:
-    """out[k + offset] = (cos, sin) of face k's normal angle ``k * step`` for every k :func:`_cast`
-    visits (offset = ``_offset(segments)``), each evaluated exactly as a scalar call would."""
+    """out[k + _offset(segments)] = (cos, sin) of face k's normal angle ``k * step`` for every k
+    :func:`_cast` visits, each evaluated exactly as a scalar call would."""
     step = 2.0 * math.pi / segments
-    offset = segments // 2 + 3
+    offset = _offset(segments)
     for j in range(out.shape[0]):
         a = (j - offset) * step
         out[j, 0] = math.cos(a)
@@ -36,9 +43,8 @@ def _face_normals(segments: int) -> np.ndarray:
     cast cheap (about 4x)."""
     table = _NORMALS.get(segments)
     if table is None:
-        # Inside, k runs over [k0 - 2, k0 + 3) with |k0| <= segments / 2 (k0 from atan2);
-        # outside, over [0, segments).
-        table = np.empty((segments + segments // 2 + 7, 2))
+        # Rows for k from -_offset to segments + _offset - 1 cover both ranges of _offset's doc.
+        table = np.empty((segments + 2 * _offset(segments), 2))
         _face_normal_table(segments, table)
         table.flags.writeable = False
         _NORMALS[segments] = table
@@ -51,7 +57,7 @@ def _cast(origin, dirs, radius, segments, height, floor, normals, out) -> None:
     ``normals`` is :func:`_face_normals`'s table."""
     ox, oy, oz = origin[0], origin[1], origin[2]
     step = 2.0 * math.pi / segments
-    offset = segments // 2 + 3
+    offset = _offset(segments)
     inside = ox * ox + oy * oy < radius * radius
     for i in range(dirs.shape[0]):
         dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
