@@ -10,25 +10,36 @@ from psto_mj.policies.heuristics import HEURISTICS, is_heuristic, make_heuristic
 LEARNED_NAME = "psto"
 TEACHER_NAME = "teacher"
 """The shipped privileged-state teacher (acts on exact states of every entity)."""
+ONBOARD_TEACHER_NAME = "teacher-onboard"
+"""The shipped teacher fed the evader and teammates as the pursuers estimate them."""
+SOLO_NAME = "psto-1v1"
+"""The paper's 1-vs-1 ablation: the shipped PSTO policy flying alone against the evader."""
+SOLO_TASK = {"num_pursuers": 1}
+"""What the 1-vs-1 ablation changes in any task it is evaluated in."""
 
 
 def controller_names() -> list[str]:
     """Names :func:`make_controller` accepts besides file paths."""
-    return [*sorted(HEURISTICS), LEARNED_NAME, TEACHER_NAME]
+    return [*sorted(HEURISTICS), LEARNED_NAME, SOLO_NAME, TEACHER_NAME, ONBOARD_TEACHER_NAME]
 
 
 def controller_help() -> str:
     """One line for ``--controller`` flags."""
     return (
-        f"controller: {', '.join(controller_names())} (the shipped PSTO policy and its privileged-state "
-        "teacher), a heuristic with parameters (apf@tuned: tuned at 0.8 m/s; apf@FILE.json; "
+        f"controller: {', '.join(controller_names())} (the shipped PSTO policy, the same policy flying "
+        "alone, its privileged-state teacher, and the teacher on the pursuers' estimates), a "
+        "heuristic with parameters (apf@tuned: tuned at 0.8 m/s; apf@FILE.json; "
         "apf@'{\"spacing_radius\": 5}'), or a .pt checkpoint / .onnx file"
     )
 
 
 def make_controller(name: str | Path) -> Controller:
-    """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``, ``psto``, ``teacher``) or
-    a policy path."""
+    """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``, ``psto``, ``psto-1v1``,
+    ``teacher``, ``teacher-onboard``) or a policy path.
+
+    A controller that needs a task of its own carries it as ``task_overrides`` (TaskConfig
+    overrides): ``psto-1v1`` has :data:`SOLO_TASK`, one pursuer whatever the team size asked for.
+    """
     key = str(name)
     if is_heuristic(key):
         return make_heuristic(key)
@@ -36,9 +47,18 @@ def make_controller(name: str | Path) -> Controller:
 
     if key.lower() == LEARNED_NAME:
         return LearnedPolicy()
-    if key.lower() == TEACHER_NAME:
+    if key.lower() == SOLO_NAME:
+        policy = LearnedPolicy()
+        policy.name = SOLO_NAME
+        policy.task_overrides = dict(SOLO_TASK)
+        return policy
+    if key.lower() in (TEACHER_NAME, ONBOARD_TEACHER_NAME):
         policy = LearnedPolicy(shipped=TEACHER_NAME)
         policy.name = TEACHER_NAME
+        if key.lower() == ONBOARD_TEACHER_NAME:
+            from psto_mj.policies.teacher import OnboardTeacher
+
+            return OnboardTeacher(policy)
         return policy
     path = Path(key).expanduser()
     if path.suffix.lower() in (".pt", ".onnx") or path.exists():

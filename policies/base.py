@@ -29,6 +29,8 @@ class Controller:
     """Base class of pursuer controllers; subclasses implement :meth:`act`."""
 
     name = "controller"
+    task_overrides: dict = {}  # noqa: RUF012 (read only)
+    """TaskConfig overrides the controller must be evaluated with (e.g. one pursuer)."""
 
     def reset(self, config: TaskConfig) -> None:
         """Start an episode of a task with ``config`` (team size, speed limit, arena)."""

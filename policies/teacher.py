@@ -14,11 +14,13 @@ actor) and exports it to ONNX like its own MLP.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 import torch.nn as nn
 from rsl_rl.modules import MLP
 
-from psto_mj.tasks.config import MAX_OBSTACLES, MAX_PURSUERS
+from psto_mj.policies.base import Controller
+from psto_mj.tasks.config import MAX_OBSTACLES, MAX_PURSUERS, TaskConfig
 from psto_mj.tasks.kernels import GLOBAL_STATE_DIM, GLOBAL_STATE_SLICES
 
 TEAMMATE_FEATURES = 5
@@ -97,3 +99,74 @@ class EntitySetNetwork(nn.Module):
         ]
         out = self.head(torch.cat(parts, dim=-1))
         return out.reshape(*batch, *out.shape[1:])
+
+
+def onboard_state(
+    global_state: np.ndarray,
+    teammate_est: np.ndarray,
+    evader_est: np.ndarray,
+    held: np.ndarray,
+    scale: float,
+) -> np.ndarray:
+    """``global_state`` rows (N, D) with what each pursuer knows in place of the truth.
+
+    Own position and velocity, the evader and the teammates come from the pursuer's own estimates
+    (``teammate_est`` (N, N, 6), row i column i being its own state; ``evader_est`` (N, 7) with
+    a valid flag), the way its student observation builds them. ``held`` (N, 6) keeps each
+    pursuer's last valid evader estimate and is updated in place: while the evader is neither
+    seen nor heard of, the pursuer acts on where it was last known (zeros, i.e. "here", before
+    it ever was). A teammate without an estimate leaves its slot masked. Obstacles, the wall and
+    the scalars stay as they are: the student's LiDAR sees the obstacles near it.
+    """
+    out = np.array(global_state, dtype=np.float32, copy=True)
+    n = out.shape[0]
+    s = GLOBAL_STATE_SLICES
+    own = np.asarray(teammate_est, dtype=np.float64)[np.arange(n), np.arange(n)]
+    own = np.where(np.isfinite(own), own, 0.0)
+    out[:, s["own"]] = np.hstack([own[:, :2] / scale, own[:, 3:5]])
+    ev = np.asarray(evader_est, dtype=np.float64)
+    fresh = (ev[:, 6] > 0.5) & np.isfinite(ev[:, :6]).all(axis=1)
+    held[fresh] = ev[fresh, :6]
+    known = np.isfinite(held).all(axis=1)
+    rel = np.where(known[:, None], (held[:, :2] - own[:, :2]) / scale, 0.0)
+    vel = np.where(known[:, None], held[:, 3:5], 0.0)
+    out[:, s["evader"]] = np.hstack([rel, vel])
+    mates = out[:, s["teammates"]].reshape(n, MAX_PURSUERS - 1, TEAMMATE_FEATURES)
+    mates[:] = 0.0
+    for i in range(n):
+        k = 0
+        for j in range(n):
+            if j == i:
+                continue
+            mate = np.asarray(teammate_est[i, j], dtype=np.float64)
+            if np.isfinite(mate).all():
+                rel = (mate[:2] - own[i, :2]) / scale
+                mates[i, k] = (rel[0], rel[1], mate[3], mate[4], 1.0)
+            k += 1
+    out[:, s["teammates"]] = mates.reshape(n, -1)
+    return out
+
+
+class OnboardTeacher(Controller):
+    """A teacher policy acting on :func:`onboard_state`: the privileged network, but fed the
+    evader and teammates as the pursuers know them (radio link, Kalman filters, line of sight).
+
+    What it loses against the teacher on exact states is the part of the student-teacher gap
+    that the evader's and teammates' information explains.
+    """
+
+    def __init__(self, policy: Controller) -> None:
+        self.policy = policy
+        self.name = f"{policy.name}-onboard"
+        self._held = np.full((0, 6), np.nan)
+
+    def reset(self, config: TaskConfig) -> None:
+        super().reset(config)
+        self.policy.reset(config)
+        self._held = np.full((config.num_pursuers, 6), np.nan)
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        state = onboard_state(
+            obs["global_state"], obs["teammate_est"], obs["evader_est"], self._held, self.config.arena.radius
+        )
+        return self.policy.act_state(state)

@@ -207,6 +207,9 @@ def _controller_specs(
         own = {"psto": dataclasses.asdict(psto)} if learned and psto and psto != TaskConfig().psto else {}
         if protocol == "paper" and not learned:
             own = {"perception": False}
+        # A controller with a task of its own (the 1-vs-1 ablation flies one pursuer) meets the
+        # same layouts as the others: its rows keep the condition's team size.
+        own.update(ctrl.task_overrides)
         source = str(Path(name).resolve()) if path else f"{base}@{params}" if kind else name.lower()
         specs.append(ControllerSpec(label, source, paper_column(base, learned), json.dumps(own)))
     return specs

@@ -107,7 +107,9 @@ def _run_job(job: _Job) -> list[EpisodeRecord]:
 
     def build() -> Any:
         overrides = {**json.loads(job.overrides), **json.loads(spec.task_overrides)}
-        cfg = make_config(cond.team_size, cond.obstacles, cond.speed, **overrides)
+        # A controller's own task may change the team (the 1-vs-1 ablation flies one pursuer).
+        team = overrides.pop("num_pursuers", cond.team_size)
+        cfg = make_config(team, cond.obstacles, cond.speed, **overrides)
         return make_env(config=cfg, seed=0)
 
     env = _ENVS.get((cond, job.overrides, spec.task_overrides), build)

@@ -13,7 +13,7 @@ Transcribed from the LaTeX source of the tables (bold marks dropped). The paper 
 
 from __future__ import annotations
 
-from psto_mj.policies import TEACHER_NAME
+from psto_mj.policies import ONBOARD_TEACHER_NAME, SOLO_NAME, TEACHER_NAME
 
 TABLE_I_OBSTACLES = (0, 3, 6, 9)
 TABLE_II_SPEED = 2.0
@@ -99,9 +99,12 @@ PSTO, see :func:`paper_column`."""
 
 def paper_column(controller: str, learned: bool = False) -> str | None:
     """The paper's method for one of our controllers: heuristics by name, the privileged-state
-    teacher -> OPEN (the paper's SOTA on ground-truth states), any other learned policy -> PSTO."""
-    if controller.lower() == TEACHER_NAME:
+    teacher -> OPEN (the paper's SOTA on ground-truth states), the shipped policy alone -> 1-vs-1,
+    any other learned policy -> PSTO."""
+    if controller.lower() in (TEACHER_NAME, ONBOARD_TEACHER_NAME):
         return "OPEN"
+    if controller.lower() == SOLO_NAME:
+        return "1-vs-1"
     if learned:
         return "PSTO"
     return CONTROLLER_COLUMNS.get(controller.lower())

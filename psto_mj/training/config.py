@@ -78,6 +78,11 @@ class TrainConfig:
     clipped_value_loss: bool = False
     """PPO's value clipping (rsl-rl's default): keeps each value within ``clip`` of the rollout's per
     update, which with returns of +-30 lets the critic move 0.2 per iteration; off by default."""
+    bootstrap_time_limit: bool = False
+    """Let rsl-rl bootstrap the value at the task's time limit, as if the episode were cut short
+    (:class:`~psto_mj.training.vecenv.PursuitVecEnv`). Off: the time limit is the terminal state
+    it is (the critic observes the time; the limit pays its own penalty); on, the value of the
+    last state diverges towards ``r / (1 - gamma)``, which runs before this option had."""
     mixed_precision: bool = False
     """bf16 autocast in the update (faster on CPUs with AMX; check the PPO ratios if you turn it on)."""
     learner_threads: int = 2
@@ -86,6 +91,9 @@ class TrainConfig:
     advance_at: float = 0.75
     window: int = 200
     min_episodes: int = 200
+    replay: float = 0.0
+    """Share of episodes drawn from earlier curriculum stages of the current team size (they
+    keep practising what was learned there; only the current stage's episodes advance it)."""
     stages: tuple[dict, ...] = tuple(dataclasses.asdict(s) for s in DEFAULT_STAGES)
     task: dict = field(default_factory=lambda: {"randomization": {"enabled": True}})
     """TaskConfig overrides for training (domain randomisation on)."""
@@ -113,6 +121,7 @@ class TrainConfig:
             fail(owner, "workers", requirement, self.workers)
         check_bool(owner, "clipped_value_loss", self.clipped_value_loss)
         check_bool(owner, "mixed_precision", self.mixed_precision)
+        check_bool(owner, "bootstrap_time_limit", self.bootstrap_time_limit)
         check_choice(owner, "schedule", self.schedule, SCHEDULES)
         check_choice(owner, "algorithm", self.algorithm, ALGORITHMS)
         check_int(owner, "gradient_length", self.gradient_length, lo=1)
@@ -138,7 +147,7 @@ class TrainConfig:
             Stage(**{**s, "speed": tuple(s["speed"]), "obstacles": tuple(s["obstacles"])})
             for s in self.stages
         )
-        return Curriculum(stages, self.advance_at, self.window, self.min_episodes)
+        return Curriculum(stages, self.advance_at, self.window, self.min_episodes, self.replay)
 
     def rsl_rl_cfg(self, max_speed: float, teacher_actor: dict[str, Any] | None = None) -> dict[str, Any]:
         """The runner configuration rsl-rl 6.x reads (``teacher_actor``: the teacher's
@@ -265,6 +274,8 @@ BEFORE_OPTION: dict[str, Any] = {
     "clipped_value_loss": True,
     "algorithm": "ppo",
     "backend": "local",
+    "bootstrap_time_limit": True,
+    "replay": 0.0,
 }
 """How training behaved before each of these TrainConfig fields existed."""
 TUPLE_FIELDS = ("critic_hidden", "stages")

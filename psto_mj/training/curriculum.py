@@ -3,8 +3,10 @@
 Stages raise the evader's speed and the obstacle count, shrink the capture radius from a large
 start, and grow the team 2 -> 3 -> 4. A stage advances when the success rate over its last
 ``window`` finished episodes reaches ``advance_at`` (and at least ``min_episodes`` ran in it).
-The state (stage index and recent outcomes) goes into every checkpoint, so a resumed run
-continues where it was.
+With ``replay`` > 0, that share of episodes is drawn from the earlier stages of the same team
+size instead (:class:`StageMix`), so that what was learned there keeps being practised; only
+the current stage's episodes count towards advancing. The state (stage index and recent
+outcomes) goes into every checkpoint, so a resumed run continues where it was.
 """
 
 from __future__ import annotations
@@ -48,6 +50,27 @@ class Stage:
         }
 
 
+@dataclass(frozen=True)
+class StageMix:
+    """Where a world draws its next episode from: ``current``, or with probability ``replay``
+    one of ``earlier`` (uniformly). Sent to the simulation workers in place of a bare stage."""
+
+    current: Stage
+    earlier: tuple[Stage, ...] = ()
+    replay: float = 0.0
+
+    @property
+    def team_size(self) -> int:
+        return self.current.team_size
+
+    def sample(self, rng: np.random.Generator) -> tuple[dict[str, float | int], bool]:
+        """Conditions for one episode, and whether they come from an earlier stage."""
+        # No extra draw without replay: runs without it keep their episodes bit for bit.
+        if self.replay > 0.0 and self.earlier and rng.random() < self.replay:
+            return self.earlier[int(rng.integers(len(self.earlier)))].sample(rng), True
+        return self.current.sample(rng), False
+
+
 DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(2, (0.4, 0.8), (0, 3), 2.4),
     Stage(2, (0.6, 1.0), (0, 6), 2.0),
@@ -70,12 +93,14 @@ class Curriculum:
         advance_at: success rate that advances a stage.
         window: finished episodes the success rate is measured over.
         min_episodes: episodes a stage runs at least.
+        replay: share of episodes drawn from earlier stages of the current team size.
     """
 
     stages: tuple[Stage, ...] = DEFAULT_STAGES
     advance_at: float = 0.8
     window: int = 200
     min_episodes: int = 200
+    replay: float = 0.0
     stage: int = 0
     episodes_in_stage: int = 0
     recent: deque = field(default_factory=deque)
@@ -86,11 +111,18 @@ class Curriculum:
         check_real("Curriculum", "advance_at", self.advance_at, 0.0, 1.0, lo_open=True)
         check_int("Curriculum", "window", self.window, lo=1)
         check_int("Curriculum", "min_episodes", self.min_episodes, lo=0)
+        check_real("Curriculum", "replay", self.replay, 0.0, 1.0, hi_open=True)
         self.recent = deque(self.recent, maxlen=self.window)
 
     @property
     def current(self) -> Stage:
         return self.stages[self.stage]
+
+    def mix(self) -> StageMix:
+        """The current stage with the earlier stages of its team size, for the workers."""
+        team = self.current.team_size
+        earlier = tuple(s for s in self.stages[: self.stage] if s.team_size == team)
+        return StageMix(self.current, earlier, self.replay)
 
     @property
     def team_sizes(self) -> list[int]:

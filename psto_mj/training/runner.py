@@ -202,6 +202,7 @@ class TrainingRun:
             seed=seed,
             max_episode_steps=self.task.episode_steps,
             backend=cfg.worker_backend(),
+            bootstrap_time_limit=cfg.bootstrap_time_limit,
         )
         log_dir = str(out) if (out is not None and rank == 0) else None
         self.teacher_info = None if teacher is None else teacher_provenance(cfg.teacher_checkpoint, teacher)
@@ -334,7 +335,8 @@ class TrainingRun:
             wall_time=self.wall,
             stage=self.curriculum.stage,
             curriculum_success_rate=self.curriculum.success_rate,
-            outcomes=[ep["outcome"] for ep in episodes],
+            # The stage's own episodes, as the curriculum counts them (not the replayed ones).
+            outcomes=[ep["outcome"] for ep in episodes if not ep["replayed"]],
             returns=self._returns,
             collect=total - learn,
             learn=learn,

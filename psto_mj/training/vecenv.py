@@ -50,6 +50,14 @@ class PursuitVecEnv(VecEnv):
         max_episode_steps: the task's time limit in policy steps (for rsl-rl bookkeeping).
         backend: where the workers run (local processes, or Ray actors; a local Ray instance of
             ``num_workers`` CPUs is started if this process holds none, and stopped by :meth:`close`).
+        bootstrap_time_limit: report the task's own time limit to rsl-rl as a time-out, whose
+            value it bootstraps. Off, the time limit is a terminal state, which it is: the time
+            is in the critic's observation and the limit pays its own penalty. rsl-rl
+            bootstraps with the value of the last state itself, so with it on that value chases
+            ``r + gamma V`` of itself, towards ``r / (1 - gamma)`` (measured: the critic of a
+            state one step before the limit fell from -17 to -20 within 125 iterations, where
+            the true value is about -5), and collisions come to look cheaper than waiting.
+            Worlds rebuilt or restarted mid-episode are truncated and always bootstrap.
     """
 
     def __init__(
@@ -61,6 +69,7 @@ class PursuitVecEnv(VecEnv):
         seed: int = 0,
         max_episode_steps: int = 300,
         backend: Backend = LOCAL,
+        bootstrap_time_limit: bool = False,
     ) -> None:
         lcm = int(np.lcm.reduce(curriculum.team_sizes))
         if num_envs < 1 or num_envs % lcm:
@@ -73,6 +82,7 @@ class PursuitVecEnv(VecEnv):
         self.num_actions = 2
         self.max_episode_length = max_episode_steps
         self.device = "cpu"
+        self.bootstrap_time_limit = bootstrap_time_limit
         self.cfg = {"num_envs": num_envs, "overrides": overrides or {}, "seed": seed}
         self.curriculum = curriculum
         self.overrides = dict(overrides or {})
@@ -139,7 +149,7 @@ class PursuitVecEnv(VecEnv):
         with contextlib.suppress(Exception):
             self._workers[k].close()
         self._workers[k] = worker = self._start()
-        worker.submit("build", (self._specs(idx), self.curriculum.current))
+        worker.submit("build", (self._specs(idx), self.curriculum.mix()))
         try:
             return worker.result()
         except WorkerDied as again:  # dying while it builds: not a passing fault
@@ -149,7 +159,7 @@ class PursuitVecEnv(VecEnv):
     # ---------------------------------------------------------------- building
     def _build(self) -> None:
         """(Re)create the worlds for the current stage's team size, and reset them."""
-        stage = self.curriculum.current
+        stage = self.curriculum.mix()
         self.team = stage.team_size
         self.num_worlds = self.num_envs // self.team
         specs = self._specs(np.arange(self.num_worlds))
@@ -172,7 +182,7 @@ class PursuitVecEnv(VecEnv):
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         acts = actions.detach().cpu().numpy().astype(np.float64)
-        stage = self.curriculum.current
+        stage = self.curriculum.mix()
         n = self.team
         payloads = [
             (acts[idx[0] * n : (idx[-1] + 1) * n] if len(idx) else acts[:0], stage) for idx in self._chunks
@@ -195,7 +205,12 @@ class PursuitVecEnv(VecEnv):
         per_row = lambda key: np.repeat(np.concatenate([p[key] for p in parts]), n)  # noqa: E731
         rewards = torch.from_numpy(per_row("reward").astype(np.float32))
         dones = torch.from_numpy(per_row("done"))
-        time_outs = torch.from_numpy(per_row("timeout"))
+        # Truncated rows bootstrap: restarted worlds always, the task's time limit only if asked.
+        cut = [np.full(len(self._chunks[k]), k in restarted) for k in range(len(parts))]
+        truncated = np.repeat(np.concatenate(cut), n)
+        if self.bootstrap_time_limit:
+            truncated |= per_row("timeout")
+        time_outs = torch.from_numpy(truncated)
         self.episode_length_buf += 1
         self.episode_length_buf[dones] = 0
         extras: dict[str, Any] = {"time_outs": time_outs, "log": self._episode_log(finished)}
@@ -203,7 +218,9 @@ class PursuitVecEnv(VecEnv):
             extras["log"]["Workers/restarts"] = torch.tensor([float(self.restarts)])
         self._finished += finished
 
-        if finished and self.curriculum.record([ep["outcome"] == "capture" for ep in finished]):
+        # Episodes replayed from earlier stages do not count towards advancing.
+        current = [ep["outcome"] == "capture" for ep in finished if not ep["replayed"]]
+        if current and self.curriculum.record(current):
             extras["log"]["Curriculum/advanced"] = torch.tensor([1.0])
             if self.curriculum.current.team_size != n:
                 # A new team size needs new worlds: end every episode here (as time-outs, so the

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from psto_mj.evaluation.parallel import Backend
-from psto_mj.training.curriculum import Stage
+from psto_mj.training.curriculum import StageMix
 
 
 class WorkerDied(RuntimeError):
@@ -49,18 +49,20 @@ class Worlds:
         self.team = specs[0].team if specs else 0
         self.timesteps = []
         self.returns = np.zeros(len(self.envs))
+        self.replayed = np.zeros(len(self.envs), bool)
 
-    def reset(self, stage: Stage) -> dict[str, np.ndarray]:
+    def reset(self, stage: StageMix) -> dict[str, np.ndarray]:
         self.timesteps = [self._reset(i, stage) for i in range(len(self.envs))]
         self.returns[:] = 0.0
         return self._stack(self.timesteps)
 
-    def _reset(self, i: int, stage: Stage):
+    def _reset(self, i: int, stage: StageMix):
         env = self.envs[i]
-        env.task.configure_episodes(**stage.sample(self.rngs[i]))
+        conditions, self.replayed[i] = stage.sample(self.rngs[i])
+        env.task.configure_episodes(**conditions)
         return env.reset()
 
-    def step(self, actions: np.ndarray, stage: Stage) -> tuple[dict[str, np.ndarray], list[dict]]:
+    def step(self, actions: np.ndarray, stage: StageMix) -> tuple[dict[str, np.ndarray], list[dict]]:
         n = self.team
         rewards = np.zeros(len(self.envs), np.float32)
         dones = np.zeros(len(self.envs), bool)
@@ -79,6 +81,7 @@ class Worlds:
                         "outcome": task.outcome,
                         "steps": task.step_count,
                         "return": float(self.returns[i]),
+                        "replayed": bool(self.replayed[i]),
                         **task.episode_terms,
                     }
                 )

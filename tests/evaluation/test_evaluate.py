@@ -242,3 +242,27 @@ def test_paper_protocol_gives_heuristics_exact_states_and_leaves_learned_policie
     assert run["protocol"] == "paper"
     assert run["controllers"][0]["task_overrides"] == {"perception": False}
     assert "heuristics on exact states" in (paper / "report.md").read_text()
+
+
+def test_the_1v1_ablation_flies_the_shipped_policy_alone_in_the_same_layouts(tmp_path: Path) -> None:
+    """``psto-1v1`` = the shipped policy in a one-pursuer task, on the condition's episode seeds:
+    its episode equals one run by hand, its row keeps the team size of the cell and the paper's
+    1-vs-1 column."""
+    from psto_mj.policies import make_controller
+    from psto_mj.policies.rollout import run_episode
+    from psto_mj.tasks import make_env
+
+    grid = ["--speeds", "1.0", "--obstacles", "3", "--episodes", "1", "--workers", "1", *SHORT]
+    out = _run(tmp_path, "solo", "--controller", "psto-1v1", *grid)
+    record = json.loads((out / "episodes.jsonl").read_text().splitlines()[0])
+    assert record["controller"] == "psto-1v1" and record["team_size"] == 2
+    run = json.loads((out / "run.json").read_text())
+    assert run["controllers"][0]["paper"] == "1-vs-1"
+    assert run["controllers"][0]["task_overrides"] == {"num_pursuers": 1}
+
+    steps = int(SHORT[SHORT.index("--episode-steps") + 1])
+    env = make_env(1, 3, 1.0, seed=0, episode_steps=steps, capture_radius=2.5)
+    by_hand = run_episode(env, make_controller("psto"), seed=episode_seed(Condition(1.0, 3, 2), 0))
+    assert env.task.config.num_pursuers == 1
+    assert (by_hand.outcome, by_hand.steps) == (record["outcome"], record["steps"])
+    assert round(by_hand.episode_return, 4) == record["episode_return"]

@@ -96,3 +96,47 @@ def test_the_shipped_teacher_is_a_named_controller_that_catches_a_slow_evader():
     env = make_env(2, 0, 0.6, seed=3, perception=False)
     result = run_episode(env, policy)
     assert result.outcome == "capture", result
+
+
+def test_onboard_state_is_the_global_state_exactly_when_the_estimates_are_exact():
+    """With perception off every estimate is the true state: the onboard rows equal global_state.
+    With estimates that differ, the rows carry them; a lost evader is held where last known."""
+    from psto_mj.policies.teacher import onboard_state
+
+    env = make_env(3, 4, 1.0, seed=4, perception=False)
+    ts = env.reset()
+    for _ in range(4):
+        ts = env.step(np.full((3, 2), 0.4))
+    obs = ts.observation
+    radius = env.task.config.arena.radius
+    held = np.full((3, 6), np.nan)
+    exact = onboard_state(obs["global_state"], obs["teammate_est"], obs["evader_est"], held, radius)
+    np.testing.assert_allclose(exact, obs["global_state"], atol=1e-6)
+
+    team = np.array(obs["teammate_est"], np.float64)
+    evader = np.array(obs["evader_est"], np.float64)
+    evader[1, :6] += [0.9, -0.45, 0.0, 0.3, 0.0, 0.0]  # pursuer 1 believes the evader elsewhere
+    team[0, 2] = np.nan  # pursuer 0 has heard nothing of teammate 2
+    rows = onboard_state(obs["global_state"], team, evader, held, radius)
+    ev = GLOBAL_STATE_SLICES["evader"]
+    np.testing.assert_allclose(rows[1, ev] - exact[1, ev], [0.1, -0.05, 0.3, 0.0], atol=1e-6)
+    np.testing.assert_array_equal(rows[0, ev], exact[0, ev])
+    slots = rows[:, TEAM].reshape(3, -1, 5)
+    assert slots[0, 0, 4] == 1.0 and slots[0, 1].tolist() == [0.0] * 5  # teammate 2 masked out
+    lost = evader.copy()
+    lost[1, :6], lost[1, 6] = np.nan, 0.0
+    again = onboard_state(obs["global_state"], team, lost, held, radius)
+    np.testing.assert_array_equal(again[1, ev], rows[1, ev])  # held at the last estimate
+
+
+def test_the_onboard_teacher_is_a_named_controller():
+    from psto_mj.policies import make_controller
+    from psto_mj.policies.rollout import run_episode
+
+    controller = make_controller("teacher-onboard")
+    env = make_env(2, 3, 0.5, seed=1, episode_steps=30)
+    result = run_episode(env, controller, seed=3)
+    assert controller.name == "teacher-onboard" and result.steps <= 30
+    again = run_episode(env, make_controller("teacher-onboard"), seed=3)
+    assert (again.outcome, again.steps) == (result.outcome, result.steps)
+    assert again.episode_return == result.episode_return

@@ -288,3 +288,71 @@ def test_teacher_preset_trains_the_entity_set_actor_on_global_state_without_perc
         make_config("teacher", actor={"kind": "mlp"})
     with pytest.raises(ValueError, match="unknown TaskConfig option 'lidarr'"):
         make_config("teacher", bc_task={"lidarr": {}})
+
+
+def test_replay_draws_earlier_stages_of_the_team_and_leaves_runs_without_it_unchanged():
+    stages = (
+        Stage(2, (0.5, 0.5), (0, 0), 2.0),
+        Stage(3, (0.7, 0.7), (1, 1), 2.0),
+        Stage(2, (0.9, 0.9), (2, 2), 1.8),
+        Stage(2, (1.2, 1.2), (3, 3), 1.4),
+    )
+    c = Curriculum(stages, 0.75, 8, 10, replay=0.4, stage=3)
+    mix = c.mix()
+    assert mix.current == stages[3] and mix.earlier == (stages[0], stages[2])  # not the team of 3
+    rng = np.random.default_rng(5)
+    draws = [mix.sample(rng) for _ in range(2000)]
+    replayed = [d for d, r in draws if r]
+    assert 0.37 < len(replayed) / len(draws) < 0.43
+    assert {d["evader_speed"] for d in replayed} == {0.5, 0.9}
+    assert {d["evader_speed"] for d, r in draws if not r} == {1.2}
+    # Without replay a mix draws exactly what the bare stage draws (old runs stay bit for bit).
+    plain = Curriculum(stages, replay=0.0, stage=3).mix()
+    a, b = np.random.default_rng(9), np.random.default_rng(9)
+    assert [plain.sample(a)[0] for _ in range(50)] == [stages[3].sample(b) for _ in range(50)]
+    with pytest.raises(ValueError, match="replay"):
+        Curriculum(stages, replay=1.0)
+
+
+def test_replayed_episodes_do_not_count_towards_advancing():
+    stages = (Stage(2, (0.0, 0.0), (0, 0), 5.0), Stage(2, (0.0, 0.0), (0, 0), 0.3))
+    curriculum = Curriculum(stages, 0.99, 1000, 1000, replay=0.5, stage=1)
+    env = PursuitVecEnv(8, curriculum, {"perception": False}, num_workers=0, max_episode_steps=40)
+    try:
+        finished = []
+        for _ in range(120):  # stage 0's 5 m radius captures at once; stage 1's 0.3 m hardly
+            env.step(torch.full((8, 2), 0.8) * torch.tensor([1.0, 0.0]))
+            finished += env.pop_finished()
+    finally:
+        env.close()
+    replayed = [ep for ep in finished if ep["replayed"]]
+    own = [ep for ep in finished if not ep["replayed"]]
+    assert replayed and own
+    assert curriculum.episodes_in_stage == len(own) and curriculum.stage == 1
+    assert len(curriculum.recent) == len(own)
+
+
+@pytest.mark.parametrize("bootstrap", [False, True])
+def test_the_time_limit_is_terminal_unless_asked_to_bootstrap(bootstrap):
+    """The task's time limit ends episodes as terminal states (no rsl-rl time-out) by default;
+    ``bootstrap_time_limit`` reports them as time-outs, as runs before the option did."""
+    stages = (Stage(2, (0.0, 0.0), (0, 0), 0.3),)  # a hovering team never captures in 5 steps
+    env = PursuitVecEnv(
+        4,
+        Curriculum(stages),
+        {"perception": False},
+        num_workers=0,
+        max_episode_steps=5,
+        bootstrap_time_limit=bootstrap,
+    )
+    try:
+        for _ in range(5):
+            _, _, dones, extras = env.step(torch.zeros(4, 2))
+        assert [ep["outcome"] for ep in env.pop_finished()] == ["timeout", "timeout"]
+        assert dones.all() and extras["time_outs"].tolist() == [bootstrap] * 4
+    finally:
+        env.close()
+    saved = json.loads(json.dumps(dataclasses.asdict(make_config("smoke"))))
+    del saved["bootstrap_time_limit"]  # a checkpoint from before the option
+    assert config_from_checkpoint(saved).bootstrap_time_limit is True
+    assert make_config("smoke").bootstrap_time_limit is False
