@@ -16,18 +16,21 @@ SOLO_NAME = "psto-1v1"
 """The paper's 1-vs-1 ablation: the shipped PSTO policy flying alone against the evader."""
 SOLO_TASK = {"num_pursuers": 1}
 """What the 1-vs-1 ablation changes in any task it is evaluated in."""
+BASELINE_NAMES = ("reactive", "velocity")
+"""The paper's MLP baselines, shipped trained: Purely Reactive and Velocity-Aware."""
 
 
 def controller_names() -> list[str]:
     """Names :func:`make_controller` accepts besides file paths."""
-    return [*sorted(HEURISTICS), LEARNED_NAME, SOLO_NAME, TEACHER_NAME, ONBOARD_TEACHER_NAME]
+    return [*sorted(HEURISTICS), LEARNED_NAME, SOLO_NAME, *BASELINE_NAMES, TEACHER_NAME, ONBOARD_TEACHER_NAME]
 
 
 def controller_help() -> str:
     """One line for ``--controller`` flags."""
     return (
         f"controller: {', '.join(controller_names())} (the shipped PSTO policy, the same policy flying "
-        "alone, its privileged-state teacher, and the teacher on the pursuers' estimates), a "
+        "alone, the Purely Reactive and Velocity-Aware MLP baselines, the privileged-state teacher, "
+        "and the teacher on the pursuers' estimates), a "
         "heuristic with parameters (apf@tuned: tuned at 0.8 m/s; apf@FILE.json; "
         "apf@'{\"spacing_radius\": 5}'), or a .pt checkpoint / .onnx file"
     )
@@ -35,7 +38,7 @@ def controller_help() -> str:
 
 def make_controller(name: str | Path) -> Controller:
     """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``, ``psto``, ``psto-1v1``,
-    ``teacher``, ``teacher-onboard``) or a policy path.
+    ``reactive``, ``velocity``, ``teacher``, ``teacher-onboard``) or a policy path.
 
     A controller that needs a task of its own carries it as ``task_overrides`` (TaskConfig
     overrides): ``psto-1v1`` has :data:`SOLO_TASK`, one pursuer whatever the team size asked for.
@@ -51,6 +54,10 @@ def make_controller(name: str | Path) -> Controller:
         policy = LearnedPolicy()
         policy.name = SOLO_NAME
         policy.task_overrides = dict(SOLO_TASK)
+        return policy
+    if key.lower() in BASELINE_NAMES:
+        policy = LearnedPolicy(shipped=key.lower())
+        policy.name = key.lower()
         return policy
     if key.lower() in (TEACHER_NAME, ONBOARD_TEACHER_NAME):
         policy = LearnedPolicy(shipped=TEACHER_NAME)
@@ -73,4 +80,4 @@ def make_controller(name: str | Path) -> Controller:
     )
 
 
-__all__ = ["Controller", "controller_help", "controller_names", "make_controller"]
+__all__ = ["BASELINE_NAMES", "Controller", "controller_help", "controller_names", "make_controller"]

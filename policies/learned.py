@@ -34,8 +34,14 @@ CHECKPOINT_FORMAT = "psto_mj.checkpoint"
 ONNX_METADATA_KEY = "psto_mj"
 SHIPPED_POLICY = "psto_policy.pt"
 RUNTIMES = ("torch", "onnx")
-SHIPPED_POLICIES = {"psto": SHIPPED_POLICY, "teacher": "teacher_policy.pt"}
-"""Named policies that ship in ``psto_mj/data``: the PSTO student and the privileged-state teacher."""
+SHIPPED_POLICIES = {
+    "psto": SHIPPED_POLICY,
+    "teacher": "teacher_policy.pt",
+    "reactive": "reactive_policy.pt",
+    "velocity": "velocity_policy.pt",
+}
+"""Named policies that ship in ``psto_mj/data``: the PSTO policy, the privileged-state teacher and
+the paper's two MLP baselines."""
 DEFAULT_ACTOR_CFG: dict[str, Any] = {
     "hidden_dims": [256, 128],
     "activation": "elu",
@@ -47,7 +53,11 @@ DEFAULT_TEACHER_CFG: dict[str, Any] = {
     "entity_dim": 64,
     "activation": "elu",
 }
-ACTOR_KINDS = ("psto", "teacher")
+DEFAULT_BASELINE_CFGS: dict[str, dict[str, Any]] = {
+    kind: {"kind": kind, "hidden_dims": [256, 128], "activation": "elu"} for kind in ("reactive", "velocity")
+}
+"""The paper's MLP baselines (:mod:`psto_mj.policies.baselines`): Purely Reactive, Velocity-Aware."""
+ACTOR_KINDS = ("psto", "teacher", *DEFAULT_BASELINE_CFGS)
 ACTOR_KEYS = ("actor_cfg", "actor_state_dict", "psto", "max_speed")
 """What every checkpoint holds: enough to rebuild the actor (:meth:`LearnedPolicy.save` writes only these)."""
 
@@ -81,15 +91,22 @@ def actor_kind(actor_cfg: dict[str, Any]) -> str:
 
 def actor_obs_groups(actor_cfg: dict[str, Any]) -> list[str]:
     """The observation groups the actor reads (the training VecEnv's names)."""
-    return ["critic"] if actor_kind(actor_cfg) == "teacher" else ["psto", "proprio"]
+    kind = actor_kind(actor_cfg)
+    if kind == "teacher":
+        return ["critic"]
+    # A baseline picks its few fields out of global_state itself (policies.baselines).
+    return ["psto", "proprio", "critic"] if kind in DEFAULT_BASELINE_CFGS else ["psto", "proprio"]
 
 
 def rsl_actor_cfg(actor_cfg: dict[str, Any], max_speed: float) -> dict[str, Any]:
     """rsl-rl's model configuration (``class_name`` + keyword arguments) for ``actor_cfg``."""
     cfg = {k: v for k, v in actor_cfg.items() if k not in ("class_name", "kind")}
     cfg.setdefault("distribution_cfg", beta_distribution_cfg(max_speed))
-    if actor_kind(actor_cfg) == "psto":
+    kind = actor_kind(actor_cfg)
+    if kind == "psto":
         return {"class_name": "psto_mj.policies.actor:PSTOActor", **cfg}
+    if kind in DEFAULT_BASELINE_CFGS:
+        return {"class_name": "psto_mj.policies.baselines:BaselineActor", "kind": kind, **cfg}
     network = {k: cfg.pop(k) for k in ("hidden_dims", "entity_dim", "activation") if k in cfg}
     return {
         "class_name": "MLPModel",
@@ -118,15 +135,12 @@ def build_actor(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -
 
 def _build(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> torch.nn.Module:
     from rsl_rl.utils import resolve_class
-    from tensordict import TensorDict
 
     from psto_mj.tasks.kernels import GLOBAL_STATE_DIM
 
     cls, cfg = resolve_class(rsl_actor_cfg(actor_cfg, max_speed))
-    if actor_kind(actor_cfg) == "teacher":
-        obs = TensorDict({"critic": torch.zeros(1, GLOBAL_STATE_DIM)}, batch_size=[1])
-    else:
-        obs = actor_obs_example(psto.rows, psto.cols)
+    obs = actor_obs_example(psto.rows, psto.cols)
+    obs["critic"] = torch.zeros(1, GLOBAL_STATE_DIM)
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints a note about shared encoders
         return cls(obs, {"actor": actor_obs_groups(actor_cfg)}, "actor", 2, **cfg)
 
@@ -310,12 +324,19 @@ class LearnedPolicy(Controller):
 
     @property
     def kind(self) -> str:
-        """``psto`` (acts on the PSTO and proprioception) or ``teacher`` (on ``global_state``)."""
+        """``psto`` (acts on the PSTO and proprioception), ``teacher`` (on ``global_state``), or a
+        baseline, ``reactive`` or ``velocity`` (on a ring of the PSTO's ranges, proprioception and
+        a few fields of ``global_state``)."""
         return actor_kind(self.actor_cfg)
 
-    def act_arrays(self, psto: np.ndarray, proprio: np.ndarray) -> np.ndarray:
-        """Velocity commands (N, 2) for PSTO (N, 2, rows, cols) and proprioception (N, 12)."""
-        if self.kind != "psto":
+    def act_arrays(
+        self, psto: np.ndarray, proprio: np.ndarray, global_state: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Velocity commands (N, 2) for PSTO (N, 2, rows, cols) and proprioception (N, 12); a
+        baseline (``reactive``, ``velocity``) also takes its fields from ``global_state`` (N, D)."""
+        from psto_mj.tasks.kernels import GLOBAL_STATE_DIM
+
+        if self.kind == "teacher":
             raise ValueError(f"{self.path}: a {self.kind} policy acts on global_state; use act_state()")
         psto = np.ascontiguousarray(psto, dtype=np.float32)
         proprio = np.ascontiguousarray(proprio, dtype=np.float32)
@@ -325,10 +346,19 @@ class LearnedPolicy(Controller):
                 f"policy expects psto (N, 2, {expected[0]}, {expected[1]}) and proprio (N, 12), "
                 f"got {psto.shape} and {proprio.shape}"
             )
+        vector = proprio
+        if self.kind in DEFAULT_BASELINE_CFGS:
+            state = None if global_state is None else np.asarray(global_state, dtype=np.float32)
+            if state is None or state.shape != (psto.shape[0], GLOBAL_STATE_DIM):
+                got = None if state is None else state.shape
+                raise ValueError(
+                    f"a {self.kind} policy also needs global_state (N, {GLOBAL_STATE_DIM}), got {got}"
+                )
+            vector = np.ascontiguousarray(np.hstack([proprio, state]))  # rsl-rl's 1-D groups, in order
         if self._session is not None:
-            return self._run_session({"obs": proprio, "psto": psto})
+            return self._run_session({"obs": vector, "psto": psto})
         with torch.inference_mode():
-            return self._plain(torch.from_numpy(proprio), torch.from_numpy(psto)).numpy().astype(np.float64)
+            return self._plain(torch.from_numpy(vector), torch.from_numpy(psto)).numpy().astype(np.float64)
 
     def _run_session(self, feeds: dict[str, np.ndarray]) -> np.ndarray:
         out = self._session.run(None, feeds)
@@ -340,7 +370,7 @@ class LearnedPolicy(Controller):
         from psto_mj.tasks.kernels import GLOBAL_STATE_DIM
 
         if self.kind != "teacher":
-            raise ValueError(f"{self.path}: a {self.kind} policy acts on the PSTO; use act_arrays()")
+            raise ValueError(f"{self.path}: a {self.kind} policy acts on the PSTO grid; use act_arrays()")
         x = np.ascontiguousarray(global_state, dtype=np.float32)
         if x.ndim != 2 or x.shape[1] != GLOBAL_STATE_DIM:
             raise ValueError(f"teacher expects global_state (N, {GLOBAL_STATE_DIM}), got {x.shape}")
@@ -359,7 +389,8 @@ class LearnedPolicy(Controller):
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         if self.kind == "teacher":
             return self.act_state(obs["global_state"])
-        return self.act_arrays(obs["psto"], obs["proprio"])
+        state = obs["global_state"] if self.kind in DEFAULT_BASELINE_CFGS else None
+        return self.act_arrays(obs["psto"], obs["proprio"], state)
 
     def save(self, path: str | Path) -> Path:
         """Write the actor alone (weights, architecture, encoder configuration, provenance): the

@@ -211,7 +211,8 @@ def _controller_specs(
         # same layouts as the others: its rows keep the condition's team size.
         own.update(ctrl.task_overrides)
         source = str(Path(name).resolve()) if path else f"{base}@{params}" if kind else name.lower()
-        specs.append(ControllerSpec(label, source, paper_column(base, learned), json.dumps(own)))
+        column = paper_column(base, learned, getattr(ctrl, "kind", None))
+        specs.append(ControllerSpec(label, source, column, json.dumps(own)))
     return specs
 
 

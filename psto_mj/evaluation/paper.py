@@ -95,16 +95,22 @@ TABLE_II: dict[tuple[int, int], tuple[float, float]] = {
 CONTROLLER_COLUMNS = {"psto": "PSTO", "angelani": "Angelani", "apf": "APF", "janosov": "Janosov"}
 """Our controller names -> the paper's column; trained policies (checkpoint or ONNX paths) map to
 PSTO, see :func:`paper_column`."""
+BASELINE_COLUMNS = {"reactive": "Purely Reactive", "velocity": "Velocity-Aware"}
+"""Learned baselines (by name, or a checkpoint's actor kind) -> the paper's column."""
 
 
-def paper_column(controller: str, learned: bool = False) -> str | None:
+def paper_column(controller: str, learned: bool = False, kind: str | None = None) -> str | None:
     """The paper's method for one of our controllers: heuristics by name, the privileged-state
     teacher -> OPEN (the paper's SOTA on ground-truth states), the shipped policy alone -> 1-vs-1,
-    any other learned policy -> PSTO."""
+    an MLP baseline (by name, or a policy file whose actor ``kind`` is one) -> its column, any
+    other learned policy -> PSTO."""
     if controller.lower() in (TEACHER_NAME, ONBOARD_TEACHER_NAME):
         return "OPEN"
     if controller.lower() == SOLO_NAME:
         return "1-vs-1"
+    baseline = BASELINE_COLUMNS.get(controller.lower()) or BASELINE_COLUMNS.get(kind or "")
+    if learned and baseline:
+        return baseline
     if learned:
         return "PSTO"
     return CONTROLLER_COLUMNS.get(controller.lower())

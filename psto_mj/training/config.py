@@ -17,6 +17,7 @@ from psto_mj.cli import parse_assignments
 from psto_mj.evaluation.parallel import BACKENDS, Backend
 from psto_mj.policies.learned import (
     DEFAULT_ACTOR_CFG,
+    DEFAULT_BASELINE_CFGS,
     DEFAULT_TEACHER_CFG,
     actor_kind,
     actor_obs_groups,
@@ -257,6 +258,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         "learning_rate": 5e-4,
         "bc_episodes": 0,
     },
+    # The paper's MLP baselines, on the shipped policy's recipe (PPO end to end after the same
+    # warm start, same curriculum and settings): only the actor's inputs and network differ.
+    "reactive": {"actor": DEFAULT_BASELINE_CFGS["reactive"]},
+    "velocity": {"actor": DEFAULT_BASELINE_CFGS["velocity"]},
     # The paper's scale (1024 environments on a GPU in OmniDrones); use with many workers / torchrun.
     "paper": {
         "num_envs": 1032,

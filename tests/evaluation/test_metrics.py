@@ -77,3 +77,6 @@ def test_paper_results_transcription() -> None:
     assert all(len(rows) == 5 and all(len(r) == 4 for r in rows.values()) for rows in TABLE_I.values())
     assert paper_column("APF") == "APF" and paper_column("hover") is None
     assert paper_column("my_policy", learned=True) == "PSTO"
+    assert paper_column("reactive", learned=True) == "Purely Reactive"
+    assert paper_column("my_run", learned=True, kind="velocity") == "Velocity-Aware"
+    assert paper_column("velocity", learned=True, kind="velocity") == "Velocity-Aware"
