@@ -16,8 +16,9 @@ SOLO_NAME = "psto-1v1"
 """The paper's 1-vs-1 ablation: the shipped PSTO policy flying alone against the evader."""
 SOLO_TASK = {"num_pursuers": 1}
 """What the 1-vs-1 ablation changes in any task it is evaluated in."""
-BASELINE_NAMES = ("reactive", "velocity")
-"""The paper's MLP baselines, shipped trained: Purely Reactive and Velocity-Aware."""
+BASELINE_NAMES = ("reactive", "velocity", "separated", "open")
+"""The paper's learned baselines, shipped trained: Purely Reactive, Velocity-Aware,
+Separated-Input and OPEN (:mod:`psto_mj.policies.baselines`)."""
 
 
 def controller_names() -> list[str]:
@@ -29,16 +30,17 @@ def controller_help() -> str:
     """One line for ``--controller`` flags."""
     return (
         f"controller: {', '.join(controller_names())} (the shipped PSTO policy, the same policy flying "
-        "alone, the Purely Reactive and Velocity-Aware MLP baselines, the privileged-state teacher, "
-        "and the teacher on the pursuers' estimates), a "
-        "heuristic with parameters (apf@tuned: tuned at 0.8 m/s; apf@FILE.json; "
+        "alone, the Purely Reactive, Velocity-Aware, Separated-Input and OPEN baselines, the "
+        "privileged-state teacher and the teacher on the pursuers' estimates), a heuristic with "
+        "parameters (apf@tuned: tuned at 0.8 m/s; apf@FILE.json; "
         "apf@'{\"spacing_radius\": 5}'), or a .pt checkpoint / .onnx file"
     )
 
 
 def make_controller(name: str | Path) -> Controller:
     """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``, ``psto``, ``psto-1v1``,
-    ``reactive``, ``velocity``, ``teacher``, ``teacher-onboard``) or a policy path.
+    ``reactive``, ``velocity``, ``separated``, ``open``, ``teacher``, ``teacher-onboard``) or a
+    policy path.
 
     A controller that needs a task of its own carries it as ``task_overrides`` (TaskConfig
     overrides): ``psto-1v1`` has :data:`SOLO_TASK`, one pursuer whatever the team size asked for.

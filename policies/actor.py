@@ -59,6 +59,23 @@ class _SqueezeExcite(nn.Module):
         return x * w[:, :, None, None]
 
 
+def lidar_stream(c1: int, c2: int) -> nn.Sequential:
+    """The LiDAR stream: (B, 1, rows, cols) depth -> (B, c2, rows / 2, cols / 12)."""
+    return nn.Sequential(
+        _CircularConv(1, c1, (3, 3)),
+        nn.ELU(),
+        nn.MaxPool2d((2, 2), ceil_mode=True),
+        _CircularConv(c1, c2, (3, 3)),
+        nn.ELU(),
+        nn.MaxPool2d((1, 6), ceil_mode=True),
+    )
+
+
+def stream_cells(rows: int, cols: int) -> int:
+    """Cells of each stream's output grid: (rows / 2) x (cols / 12), rounded up."""
+    return math.ceil(rows / 2) * math.ceil(math.ceil(cols / 2) / 6)
+
+
 class DualStreamEncoder(nn.Module):
     """(B, 2, rows, cols) PSTO -> (B, output_dim) latent.
 
@@ -82,14 +99,7 @@ class DualStreamEncoder(nn.Module):
         super().__init__()
         c1, c2 = channels
         self.r_max, self.intent_scale = float(r_max), float(intent_scale)
-        self.lidar = nn.Sequential(
-            _CircularConv(1, c1, (3, 3)),
-            nn.ELU(),
-            nn.MaxPool2d((2, 2), ceil_mode=True),
-            _CircularConv(c1, c2, (3, 3)),
-            nn.ELU(),
-            nn.MaxPool2d((1, 6), ceil_mode=True),
-        )
+        self.lidar = lidar_stream(c1, c2)
         self.intent = nn.Sequential(
             _CircularConv(1, c1, (3, 5), stride=(1, 2)),
             nn.ELU(),
@@ -99,8 +109,7 @@ class DualStreamEncoder(nn.Module):
         )
         # Both streams pool to the same grid: (rows / 2, cols / 12) cells.
         self.intent_pool = nn.MaxPool2d((2, 6), ceil_mode=True)
-        cells = math.ceil(rows / 2) * math.ceil(math.ceil(cols / 2) / 6)
-        self.output_dim = 2 * c2 * cells
+        self.output_dim = 2 * c2 * stream_cells(rows, cols)
 
     def forward(self, psto: torch.Tensor) -> torch.Tensor:
         lidar = self.lidar(psto[:, :1] / self.r_max)
@@ -111,8 +120,12 @@ class DualStreamEncoder(nn.Module):
 class PSTOActor(CNNModel):
     """rsl-rl actor model: :class:`DualStreamEncoder` on ``psto``, concatenated with ``proprio``.
 
-    Takes rsl-rl's model arguments plus ``encoder`` (keyword arguments of the encoder).
+    Takes rsl-rl's model arguments plus ``encoder`` (keyword arguments of the encoder). A
+    subclass swaps the grid's encoder (``encoder_class``, built with the grid's rows and cols)
+    and, with ``network_cfg``, the MLP after it.
     """
+
+    encoder_class: type[nn.Module] = DualStreamEncoder
 
     def __init__(
         self,
@@ -125,10 +138,11 @@ class PSTOActor(CNNModel):
         obs_normalization: bool = False,
         distribution_cfg: dict | None = None,
         encoder: dict | None = None,
+        network_cfg: dict | None = None,
         **_: object,
     ) -> None:
         psto = obs["psto"]
-        enc = DualStreamEncoder(rows=psto.shape[2], cols=psto.shape[3], **(encoder or {}))
+        enc = self.encoder_class(rows=psto.shape[2], cols=psto.shape[3], **(encoder or {}))
         # Keywords, not positions: rsl-rl 6 inserted ``network_cfg`` before ``distribution_cfg``.
         super().__init__(
             obs,
@@ -138,6 +152,7 @@ class PSTOActor(CNNModel):
             hidden_dims=hidden_dims,
             activation=activation,
             obs_normalization=obs_normalization,
+            network_cfg=network_cfg,
             distribution_cfg=distribution_cfg,
             cnns={"psto": enc},
         )

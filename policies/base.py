@@ -19,6 +19,9 @@ from psto_mj.perception.psto import PSTOConfig
 from psto_mj.tasks.config import TaskConfig
 from psto_mj.tasks.kernels import GLOBAL_STATE_SLICES
 
+GROUP_KEYS = {"psto": "psto", "proprio": "proprio", "critic": "global_state", "intent": "intent"}
+"""Observation groups (training's names, what a learned actor reads) -> the task's observation
+keys: the critic's group is ``global_state``."""
 DRONE_MASK_RADIUS = 0.6
 """LiDAR returns this close to a teammate's or the evader's estimate are that drone, m."""
 CLUSTER_BREAK = 0.5

@@ -1,8 +1,9 @@
-"""The paper's MLP baselines: the Purely Reactive and the Velocity-Aware actor.
+"""The paper's learned baselines: Purely Reactive, Velocity-Aware, Separated-Input and OPEN.
 
-Both read the same three observation groups as training hands every actor (``psto``,
-``proprio`` and the privileged ``critic`` = ``global_state``) and keep only what the baseline's
-definition gives it:
+Every baseline reads observation groups training hands every actor (``psto``, ``proprio``, the
+privileged ``critic`` = ``global_state``, and ``intent``: the PSTO's predicted evader and
+teammate trajectories as a flat vector) and keeps only what the baseline's definition gives it.
+The two MLP baselines read ``psto``, ``proprio`` and ``critic``:
 
 - **reactive** (intent-blind): a sparse ring of range readings from the pursuer's own LiDAR
   (:data:`RING_SECTORS` sectors of 15 degrees, each the nearest return in the PSTO's LiDAR
@@ -14,8 +15,17 @@ definition gives it:
 
 The intent channel of the PSTO and the obstacle slots of ``global_state`` reach the network
 but are never read (:class:`FieldSelectNetwork` picks its inputs by index), which the tests
-check by perturbing them. The model is rsl-rl's ``CNNModel`` with the parameter-free ring as
-its "CNN" for ``psto``, so it trains, distils and exports to ONNX like the PSTO actor.
+check by perturbing them. The model is the PSTO actor's (rsl-rl's ``CNNModel``) with the parameter-free ring
+as its "CNN" for ``psto``, so it trains, distils and exports to ONNX like the PSTO actor.
+
+- **separated** (vector intent + CNN): the PSTO actor's LiDAR stream on the PSTO's depth channel
+  alone (:class:`LidarEncoder`), with the same predicted trajectories the intent channel projects
+  handed over as the ``intent`` vector, concatenated after the convolutions with proprioception:
+  the same information as the PSTO, without its spatial alignment.
+- **open** (the SOTA on privileged states): one layer of multi-head self-attention
+  (:class:`AttentionNetwork`) over entity tokens built from ground-truth ``global_state`` (itself,
+  the evader, the teammates and the obstacle boxes) and the evader's predicted trajectory (the
+  LSTM's, from ``intent``); no LiDAR.
 """
 
 from __future__ import annotations
@@ -23,17 +33,18 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
-from rsl_rl.models import CNNModel
 from rsl_rl.modules import MLP
 from tensordict import TensorDict
 
+from psto_mj.policies.actor import PSTOActor, lidar_stream, stream_cells
+from psto_mj.policies.teacher import HeadNetwork, entities
 from psto_mj.tasks.config import MAX_PURSUERS
 from psto_mj.tasks.kernels import GLOBAL_STATE_DIM, GLOBAL_STATE_SLICES
+from psto_mj.tasks.perception import INTENT_SLOTS
 
 RING_SECTORS = 24
 """Sectors of the sparse ring (15 degrees each): the small range scan of a reactive MARL policy."""
 PROPRIO_DIM = 12
-BASELINE_KINDS = ("reactive", "velocity")
 
 _S = GLOBAL_STATE_SLICES
 _MATE = _S["teammates"].start
@@ -107,9 +118,11 @@ class FieldSelectNetwork(nn.Module):
         return self.mlp(x.index_select(-1, self.index))
 
 
-class BaselineActor(CNNModel):
-    """rsl-rl actor model of a baseline ``kind`` (``reactive`` or ``velocity``) on ``psto``,
-    ``proprio`` and ``critic``; takes rsl-rl's model arguments."""
+class BaselineActor(PSTOActor):
+    """rsl-rl actor model of an MLP baseline ``kind`` (``reactive`` or ``velocity``) on ``psto``,
+    ``proprio`` and ``critic``: the ring for the grid, :class:`FieldSelectNetwork` after it."""
+
+    encoder_class = SparseRing
 
     def __init__(
         self,
@@ -120,10 +133,8 @@ class BaselineActor(CNNModel):
         kind: str = "reactive",
         hidden_dims: tuple[int, ...] | list[int] = (256, 128),
         activation: str = "elu",
-        obs_normalization: bool = False,
-        distribution_cfg: dict | None = None,
         r_max: float = 10.0,
-        **_: object,
+        **kwargs: object,
     ) -> None:
         network = {
             "class_name": "psto_mj.policies.baselines:FieldSelectNetwork",
@@ -131,15 +142,95 @@ class BaselineActor(CNNModel):
             "hidden_dims": list(hidden_dims),
             "activation": activation,
         }
-        super().__init__(
-            obs,
-            obs_groups,
-            obs_set,
-            output_dim,
-            hidden_dims=hidden_dims,
-            activation=activation,
-            obs_normalization=obs_normalization,
-            network_cfg=network,
-            distribution_cfg=distribution_cfg,
-            cnns={"psto": SparseRing(obs["psto"].shape[2], obs["psto"].shape[3], r_max)},
+        kwargs.update(hidden_dims=hidden_dims, activation=activation, encoder={"r_max": r_max})
+        super().__init__(obs, obs_groups, obs_set, output_dim, network_cfg=network, **kwargs)
+
+
+class LidarEncoder(nn.Module):
+    """(B, 2, rows, cols) PSTO -> the PSTO actor's LiDAR-stream features of channel 0 only."""
+
+    output_channels = None
+
+    def __init__(
+        self, rows: int = 6, cols: int = 120, channels: tuple[int, int] = (8, 16), r_max: float = 10.0
+    ) -> None:
+        super().__init__()
+        self.r_max = float(r_max)
+        self.lidar = lidar_stream(*channels)
+        self.output_dim = channels[1] * stream_cells(rows, cols)
+
+    def forward(self, psto: torch.Tensor) -> torch.Tensor:
+        return self.lidar(psto[:, :1] / self.r_max).flatten(1)
+
+
+class SeparatedActor(PSTOActor):
+    """rsl-rl actor model of the Separated-Input ablation on ``psto``, ``proprio`` and ``intent``:
+    the PSTO actor with :class:`LidarEncoder` for its dual-stream encoder."""
+
+    encoder_class = LidarEncoder
+
+
+def _tracks(intent: torch.Tensor) -> torch.Tensor:
+    """The ``intent`` vector (B, D) as (B, 1 + INTENT_SLOTS, 2 (K+1) + 1) tracks (evader first)."""
+    return intent.reshape(intent.shape[0], 1 + INTENT_SLOTS, -1)
+
+
+class AttentionNetwork(HeadNetwork):
+    """OPEN's network: [global_state, intent] (B, GLOBAL_STATE_DIM + D) -> rsl-rl output.
+
+    Tokens: the agent (own position and velocity, wall distance), the evader (relative position
+    and velocity, its predicted trajectory and whether there is one), each teammate (relative
+    position and velocity) and each obstacle (relative position and distance), each kind through
+    its own embedding; absent teammates and obstacles are masked out of the attention. The head
+    reads the agent's token after one residual self-attention layer, a masked mean of all
+    tokens, and the agent's and the evader's raw state.
+    """
+
+    def __init__(
+        self,
+        input_dim: int,
+        output_dim: int | list[int],
+        hidden_dims: tuple[int, ...] | list[int] = (256, 128),
+        entity_dim: int = 64,
+        heads: int = 4,
+        activation: str = "elu",
+    ) -> None:
+        super().__init__()
+        track = (input_dim - GLOBAL_STATE_DIM) // (1 + INTENT_SLOTS)
+        if input_dim <= GLOBAL_STATE_DIM or (input_dim - GLOBAL_STATE_DIM) % (1 + INTENT_SLOTS):
+            raise ValueError(
+                f"AttentionNetwork reads global_state ({GLOBAL_STATE_DIM}) and an intent vector of "
+                f"{1 + INTENT_SLOTS} tracks, got width {input_dim}"
+            )
+        if entity_dim % heads:
+            raise ValueError(f"entity_dim {entity_dim} must be a multiple of heads {heads}")
+
+        def embed(width: int) -> MLP:
+            return MLP(width, entity_dim, [entity_dim], activation, last_activation=activation)
+
+        self.ego, self.evader = embed(5), embed(4 + track)
+        self.mates, self.obstacles = embed(4), embed(3)
+        self.attention = nn.MultiheadAttention(entity_dim, heads, batch_first=True)
+        self.head = MLP(2 * entity_dim + 8, output_dim, list(hidden_dims), activation)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        s = GLOBAL_STATE_SLICES
+        state, intent = x[:, :GLOBAL_STATE_DIM], x[:, GLOBAL_STATE_DIM:]
+        e = entities(state)
+        wall = state[:, s["scalars"].start : s["scalars"].start + 1]
+        tokens = torch.cat(
+            [
+                self.ego(torch.cat([e["own"], wall], dim=-1)).unsqueeze(1),
+                self.evader(torch.cat([e["evader"], _tracks(intent)[:, 0]], dim=-1)).unsqueeze(1),
+                self.mates(e["mates"]),
+                self.obstacles(e["obstacles"]),
+            ],
+            dim=1,
         )
+        always = torch.ones_like(e["mates_mask"][:, :2])  # the agent and the evader
+        present = torch.cat([always, e["mates_mask"], e["obstacles_mask"]], dim=1) > 0.5
+        mixed, _ = self.attention(tokens, tokens, tokens, key_padding_mask=~present, need_weights=False)
+        tokens = tokens + mixed
+        weights = present.unsqueeze(-1).to(tokens.dtype)
+        pooled = (tokens * weights).sum(dim=1) / weights.sum(dim=1)
+        return torch.cat([tokens[:, 0], pooled, e["own"], e["evader"]], dim=-1)

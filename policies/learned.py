@@ -27,7 +27,7 @@ import torch
 
 from psto_mj.perception.psto import PSTOConfig
 from psto_mj.policies.actor import actor_obs_example
-from psto_mj.policies.base import Controller
+from psto_mj.policies.base import GROUP_KEYS, Controller
 from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError, library_mismatch
 
 CHECKPOINT_FORMAT = "psto_mj.checkpoint"
@@ -39,9 +39,11 @@ SHIPPED_POLICIES = {
     "teacher": "teacher_policy.pt",
     "reactive": "reactive_policy.pt",
     "velocity": "velocity_policy.pt",
+    "separated": "separated_policy.pt",
+    "open": "open_policy.pt",
 }
 """Named policies that ship in ``psto_mj/data``: the PSTO policy, the privileged-state teacher and
-the paper's two MLP baselines."""
+the paper's learned baselines."""
 DEFAULT_ACTOR_CFG: dict[str, Any] = {
     "hidden_dims": [256, 128],
     "activation": "elu",
@@ -54,10 +56,32 @@ DEFAULT_TEACHER_CFG: dict[str, Any] = {
     "activation": "elu",
 }
 DEFAULT_BASELINE_CFGS: dict[str, dict[str, Any]] = {
-    kind: {"kind": kind, "hidden_dims": [256, 128], "activation": "elu"} for kind in ("reactive", "velocity")
+    **{
+        kind: {"kind": kind, "hidden_dims": [256, 128], "activation": "elu"}
+        for kind in ("reactive", "velocity")
+    },
+    "separated": {
+        "kind": "separated",
+        "hidden_dims": [256, 128],
+        "activation": "elu",
+        "encoder": {"channels": [8, 16]},
+    },
+    "open": {"kind": "open", "hidden_dims": [256, 128], "entity_dim": 64, "heads": 4, "activation": "elu"},
 }
-"""The paper's MLP baselines (:mod:`psto_mj.policies.baselines`): Purely Reactive, Velocity-Aware."""
-ACTOR_KINDS = ("psto", "teacher", *DEFAULT_BASELINE_CFGS)
+"""The paper's learned baselines (:mod:`psto_mj.policies.baselines`): Purely Reactive,
+Velocity-Aware, Separated-Input and OPEN."""
+BASELINE_KINDS = tuple(DEFAULT_BASELINE_CFGS)
+ACTOR_OBS_GROUPS: dict[str, list[str]] = {
+    "psto": ["psto", "proprio"],
+    "teacher": ["critic"],
+    # The MLP baselines pick their few fields out of global_state themselves.
+    "reactive": ["psto", "proprio", "critic"],
+    "velocity": ["psto", "proprio", "critic"],
+    "separated": ["psto", "proprio", "intent"],
+    "open": ["critic", "intent"],
+}
+"""What each kind of actor reads, as training's observation groups."""
+ACTOR_KINDS = tuple(ACTOR_OBS_GROUPS)
 ACTOR_KEYS = ("actor_cfg", "actor_state_dict", "psto", "max_speed")
 """What every checkpoint holds: enough to rebuild the actor (:meth:`LearnedPolicy.save` writes only these)."""
 
@@ -91,11 +115,7 @@ def actor_kind(actor_cfg: dict[str, Any]) -> str:
 
 def actor_obs_groups(actor_cfg: dict[str, Any]) -> list[str]:
     """The observation groups the actor reads (the training VecEnv's names)."""
-    kind = actor_kind(actor_cfg)
-    if kind == "teacher":
-        return ["critic"]
-    # A baseline picks its few fields out of global_state itself (policies.baselines).
-    return ["psto", "proprio", "critic"] if kind in DEFAULT_BASELINE_CFGS else ["psto", "proprio"]
+    return list(ACTOR_OBS_GROUPS[actor_kind(actor_cfg)])
 
 
 def rsl_actor_cfg(actor_cfg: dict[str, Any], max_speed: float) -> dict[str, Any]:
@@ -105,14 +125,18 @@ def rsl_actor_cfg(actor_cfg: dict[str, Any], max_speed: float) -> dict[str, Any]
     kind = actor_kind(actor_cfg)
     if kind == "psto":
         return {"class_name": "psto_mj.policies.actor:PSTOActor", **cfg}
-    if kind in DEFAULT_BASELINE_CFGS:
+    if kind in ("reactive", "velocity"):
         return {"class_name": "psto_mj.policies.baselines:BaselineActor", "kind": kind, **cfg}
-    network = {k: cfg.pop(k) for k in ("hidden_dims", "entity_dim", "activation") if k in cfg}
-    return {
-        "class_name": "MLPModel",
-        "network_cfg": {"class_name": "psto_mj.policies.teacher:EntitySetNetwork", **network},
-        **cfg,
-    }
+    if kind == "separated":
+        return {"class_name": "psto_mj.policies.baselines:SeparatedActor", **cfg}
+    # State actors: rsl-rl's MLPModel with an entity network in place of its MLP.
+    network = {k: cfg.pop(k) for k in ("hidden_dims", "entity_dim", "heads", "activation") if k in cfg}
+    name = (
+        "psto_mj.policies.baselines:AttentionNetwork"
+        if kind == "open"
+        else "psto_mj.policies.teacher:EntitySetNetwork"
+    )
+    return {"class_name": "MLPModel", "network_cfg": {"class_name": name, **network}, **cfg}
 
 
 def build_actor(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> torch.nn.Module:
@@ -137,10 +161,12 @@ def _build(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> tor
     from rsl_rl.utils import resolve_class
 
     from psto_mj.tasks.kernels import GLOBAL_STATE_DIM
+    from psto_mj.tasks.perception import intent_dim
 
     cls, cfg = resolve_class(rsl_actor_cfg(actor_cfg, max_speed))
     obs = actor_obs_example(psto.rows, psto.cols)
     obs["critic"] = torch.zeros(1, GLOBAL_STATE_DIM)
+    obs["intent"] = torch.zeros(1, intent_dim(psto))
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints a note about shared encoders
         return cls(obs, {"actor": actor_obs_groups(actor_cfg)}, "actor", 2, **cfg)
 
@@ -200,7 +226,11 @@ class LearnedPolicy(Controller):
             raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
         self.path = Path(path) if path is not None else shipped_policy_path(shipped)
         if not self.path.is_file():
-            hint = " (no trained policy ships with this build; train one with python -m psto_mj.train)"
+            preset = "default" if shipped == "psto" else shipped
+            hint = (
+                " (no trained policy ships with this build; train one with python -m psto_mj.train "
+                f"--preset {preset})"
+            )
             raise FileNotFoundError(
                 f"policy file {self.path} does not exist" + (hint if path is None else "")
             )
@@ -325,59 +355,72 @@ class LearnedPolicy(Controller):
     @property
     def kind(self) -> str:
         """``psto`` (acts on the PSTO and proprioception), ``teacher`` (on ``global_state``), or a
-        baseline, ``reactive`` or ``velocity`` (on a ring of the PSTO's ranges, proprioception and
-        a few fields of ``global_state``)."""
+        baseline of :data:`BASELINE_KINDS` (see :mod:`psto_mj.policies.baselines`)."""
         return actor_kind(self.actor_cfg)
 
-    def act_arrays(
-        self, psto: np.ndarray, proprio: np.ndarray, global_state: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Velocity commands (N, 2) for PSTO (N, 2, rows, cols) and proprioception (N, 12); a
-        baseline (``reactive``, ``velocity``) also takes its fields from ``global_state`` (N, D)."""
-        from psto_mj.tasks.kernels import GLOBAL_STATE_DIM
+    @property
+    def obs_groups(self) -> list[str]:
+        """The observation groups this actor reads (:data:`GROUP_KEYS` names their task keys)."""
+        return actor_obs_groups(self.actor_cfg)
 
-        if self.kind == "teacher":
-            raise ValueError(f"{self.path}: a {self.kind} policy acts on global_state; use act_state()")
-        psto = np.ascontiguousarray(psto, dtype=np.float32)
-        proprio = np.ascontiguousarray(proprio, dtype=np.float32)
-        expected = (self.psto.rows, self.psto.cols)
-        if psto.ndim != 4 or psto.shape[1:] != (2, *expected) or proprio.shape != (psto.shape[0], 12):
-            raise ValueError(
-                f"policy expects psto (N, 2, {expected[0]}, {expected[1]}) and proprio (N, 12), "
-                f"got {psto.shape} and {proprio.shape}"
-            )
-        vector = proprio
-        if self.kind in DEFAULT_BASELINE_CFGS:
-            state = None if global_state is None else np.asarray(global_state, dtype=np.float32)
-            if state is None or state.shape != (psto.shape[0], GLOBAL_STATE_DIM):
-                got = None if state is None else state.shape
+    def act_groups(self, groups: dict[str, np.ndarray]) -> np.ndarray:
+        """Velocity commands (N, 2) from the actor's observation groups by name (``psto``,
+        ``proprio``, ``critic`` = global_state, ``intent``); extra groups are ignored."""
+        from psto_mj.tasks.kernels import GLOBAL_STATE_DIM
+        from psto_mj.tasks.perception import intent_dim
+
+        widths = {
+            "psto": (2, self.psto.rows, self.psto.cols),
+            "proprio": (12,),
+            "critic": (GLOBAL_STATE_DIM,),
+            "intent": (intent_dim(self.psto),),
+        }
+        arrays: dict[str, np.ndarray] = {}
+        for group in self.obs_groups:
+            name = GROUP_KEYS[group]
+            if groups.get(group) is None:
                 raise ValueError(
-                    f"a {self.kind} policy also needs global_state (N, {GLOBAL_STATE_DIM}), got {got}"
+                    f"a {self.kind} policy needs {name} (N, {', '.join(map(str, widths[group]))})"
                 )
-            vector = np.ascontiguousarray(np.hstack([proprio, state]))  # rsl-rl's 1-D groups, in order
+            x = np.ascontiguousarray(groups[group], dtype=np.float32)
+            n = next(iter(arrays.values())).shape[0] if arrays else x.shape[0]
+            if x.shape != (n, *widths[group]):
+                want = ", ".join(map(str, (n if arrays else "N", *widths[group])))
+                raise ValueError(f"a {self.kind} policy expects {name} ({want}), got {x.shape}")
+            arrays[group] = x
+        # rsl-rl's models take the 1-D groups concatenated in order as "obs", a CNN group by name.
+        feeds = {"obs": np.ascontiguousarray(np.hstack([v for g, v in arrays.items() if g != "psto"]))}
+        if "psto" in arrays:
+            feeds["psto"] = arrays["psto"]
         if self._session is not None:
-            return self._run_session({"obs": vector, "psto": psto})
+            return self._run_session(feeds)
         with torch.inference_mode():
-            return self._plain(torch.from_numpy(vector), torch.from_numpy(psto)).numpy().astype(np.float64)
+            return self._plain(*(torch.from_numpy(v) for v in feeds.values())).numpy().astype(np.float64)
+
+    def act_arrays(
+        self,
+        psto: np.ndarray,
+        proprio: np.ndarray,
+        global_state: np.ndarray | None = None,
+        intent: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Velocity commands (N, 2) for PSTO (N, 2, rows, cols) and proprioception (N, 12), plus
+        what a baseline also reads: ``global_state`` (N, D), ``intent`` (N, D')."""
+        if "psto" not in self.obs_groups:
+            raise ValueError(f"{self.path}: a {self.kind} policy acts on global_state; use act_state()")
+        return self.act_groups({"psto": psto, "proprio": proprio, "critic": global_state, "intent": intent})
 
     def _run_session(self, feeds: dict[str, np.ndarray]) -> np.ndarray:
         out = self._session.run(None, feeds)
         self.last_distribution = out[1] if len(out) > 1 else None
         return out[0].astype(np.float64)
 
-    def act_state(self, global_state: np.ndarray) -> np.ndarray:
-        """Velocity commands (N, 2) of a teacher for its privileged ``global_state`` rows (N, D)."""
-        from psto_mj.tasks.kernels import GLOBAL_STATE_DIM
-
-        if self.kind != "teacher":
+    def act_state(self, global_state: np.ndarray, intent: np.ndarray | None = None) -> np.ndarray:
+        """Velocity commands (N, 2) of a policy on privileged state: the teacher on its
+        ``global_state`` rows (N, D), OPEN on those and the ``intent`` vector."""
+        if "psto" in self.obs_groups:
             raise ValueError(f"{self.path}: a {self.kind} policy acts on the PSTO grid; use act_arrays()")
-        x = np.ascontiguousarray(global_state, dtype=np.float32)
-        if x.ndim != 2 or x.shape[1] != GLOBAL_STATE_DIM:
-            raise ValueError(f"teacher expects global_state (N, {GLOBAL_STATE_DIM}), got {x.shape}")
-        if self._session is not None:
-            return self._run_session({"obs": x})
-        with torch.inference_mode():
-            return self._plain(torch.from_numpy(x)).numpy().astype(np.float64)
+        return self.act_groups({"critic": global_state, "intent": intent})
 
     @property
     def _plain(self) -> torch.nn.Module:
@@ -387,10 +430,7 @@ class LearnedPolicy(Controller):
         return self._plain_module
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        if self.kind == "teacher":
-            return self.act_state(obs["global_state"])
-        state = obs["global_state"] if self.kind in DEFAULT_BASELINE_CFGS else None
-        return self.act_arrays(obs["psto"], obs["proprio"], state)
+        return self.act_groups({g: obs.get(GROUP_KEYS[g]) for g in self.obs_groups})
 
     def save(self, path: str | Path) -> Path:
         """Write the actor alone (weights, architecture, encoder configuration, provenance): the

@@ -39,7 +39,46 @@ def _masked_pool(features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return torch.cat([peak, mean], dim=-1)
 
 
-class EntitySetNetwork(nn.Module):
+def entities(state: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The entities of ``global_state`` rows (B, GLOBAL_STATE_DIM): ``own`` and ``evader`` (B, 4),
+    ``mates`` (B, 3, 4: relative position, velocity) with ``mates_mask`` (B, 3), ``obstacles``
+    (B, 9, 3: relative position and distance) with ``obstacles_mask`` (B, 9)."""
+    s = GLOBAL_STATE_SLICES
+    mates = state[:, s["teammates"]].reshape(-1, MAX_PURSUERS - 1, TEAMMATE_FEATURES)
+    obstacles = state[:, s["obstacles"]].reshape(-1, MAX_OBSTACLES, OBSTACLE_FEATURES)
+    rel = obstacles[..., :2]
+    return {
+        "own": state[:, s["own"]],
+        "evader": state[:, s["evader"]],
+        "mates": mates[..., :4],
+        "mates_mask": mates[..., 4],
+        # The obstacle's distance as a feature of its own: what the repulsion of a heuristic reads.
+        "obstacles": torch.cat([rel, rel.norm(dim=-1, keepdim=True)], dim=-1),
+        "obstacles_mask": obstacles[..., 2],
+    }
+
+
+class HeadNetwork(nn.Module):
+    """An rsl-rl network whose last stage is the MLP ``self.head`` on ``self.features(x)`` of
+    (B, D) rows; any leading batch shape is flattened around it."""
+
+    head: MLP
+
+    @property
+    def output_layer(self) -> nn.Linear:
+        """The last linear layer (rsl-rl's distributions initialise it)."""
+        return self.head.output_layer
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        batch = x.shape[:-1]
+        out = self.head(self.features(x.reshape(-1, x.shape[-1])))
+        return out.reshape(*batch, *out.shape[1:])
+
+
+class EntitySetNetwork(HeadNetwork):
     """``global_state`` (B, GLOBAL_STATE_DIM) -> rsl-rl output (B, *output_dim).
 
     Args:
@@ -74,31 +113,17 @@ class EntitySetNetwork(nn.Module):
         scalars = s["scalars"].stop - s["scalars"].start
         self.head = MLP(own + scalars + 1 + 4 * entity_dim, output_dim, list(hidden_dims), activation)
 
-    @property
-    def output_layer(self) -> nn.Linear:
-        """The last linear layer (rsl-rl's distributions initialise it)."""
-        return self.head.output_layer
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        s = GLOBAL_STATE_SLICES
-        batch = x.shape[:-1]
-        x = x.reshape(-1, x.shape[-1])
-        mates = x[:, s["teammates"]].reshape(-1, MAX_PURSUERS - 1, TEAMMATE_FEATURES)
-        obstacles = x[:, s["obstacles"]].reshape(-1, MAX_OBSTACLES, OBSTACLE_FEATURES)
-        rel = obstacles[..., :2]
-        # The obstacle's distance as a feature of its own: what the repulsion of a heuristic reads.
-        obstacle_in = torch.cat([rel, rel.norm(dim=-1, keepdim=True)], dim=-1)
-        evader = x[:, s["evader"]]
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        e = entities(x)
         parts = [
-            x[:, s["own"]],
-            evader,
-            evader[:, :2].norm(dim=-1, keepdim=True),
-            x[:, s["scalars"]],
-            _masked_pool(self.mates(mates[..., :4]), mates[..., 4]),
-            _masked_pool(self.obstacles(obstacle_in), obstacles[..., 2]),
+            e["own"],
+            e["evader"],
+            e["evader"][:, :2].norm(dim=-1, keepdim=True),
+            x[:, GLOBAL_STATE_SLICES["scalars"]],
+            _masked_pool(self.mates(e["mates"]), e["mates_mask"]),
+            _masked_pool(self.obstacles(e["obstacles"]), e["obstacles_mask"]),
         ]
-        out = self.head(torch.cat(parts, dim=-1))
-        return out.reshape(*batch, *out.shape[1:])
+        return torch.cat(parts, dim=-1)
 
 
 def onboard_state(

@@ -36,7 +36,7 @@ from psto_mj.evaluation.grid import (
     run_grid,
     summarize,
 )
-from psto_mj.evaluation.paper import paper_column
+from psto_mj.evaluation.paper import TABLES, paper_column
 from psto_mj.evaluation.parallel import BACKENDS, Backend
 from psto_mj.evaluation.plots import write_plots
 from psto_mj.evaluation.report import (
@@ -93,6 +93,24 @@ def _parse_list(parser: argparse.ArgumentParser, flag: str, text: str, kind: typ
     return sorted(set(values))
 
 
+DEFAULT_GRID = {"speeds": "0.8,1.0,1.2,1.4,1.6", "obstacles": "0,3,6,9", "team_sizes": "2"}
+"""The grid's axes when neither a flag nor ``--table`` sets them: the paper's Table I."""
+
+
+def _apply_table(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Fill the controllers and the grid's axes from ``--table`` (axes given as flags win), else
+    the axes from :data:`DEFAULT_GRID`."""
+    table = TABLES.get(args.table or "", {})
+    if table and args.controller:
+        fail(parser, f"--table {args.table} sets the controllers ({table['controllers']}); drop --controller")
+    if table:
+        args.controller = [table["controllers"]]
+        args.compare = True
+    for axis, default in DEFAULT_GRID.items():
+        if getattr(args, axis) is None:
+            setattr(args, axis, table.get(axis, default))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m psto_mj.evaluate`` argument parser."""
     from psto_mj.policies import controller_help
@@ -105,17 +123,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     help_ctrl = controller_help() + "; repeat the flag or give a comma list (required)"
     p.add_argument("--controller", action="append", default=[], metavar="NAME|PATH", help=help_ctrl)
+    p.add_argument(
+        "--table",
+        choices=sorted(TABLES),
+        help="one of the paper's tables: paper-1 = Table I (its nine methods: "
+        f"{TABLES['paper-1']['controllers']}; 5 speeds x 4 obstacle counts, 2-vs-1), paper-2 = "
+        "Table II (psto at 2.0 m/s, 0/3/6 obstacles, 2/3/4 pursuers); sets the controllers, the grid "
+        "and --compare, and writes a figure per speed",
+    )
     lo, hi = EVADER_SPEED_RANGE
+    p.add_argument("--speeds", help=f"evader speeds in [{lo}, {hi}] m/s (default: {DEFAULT_GRID['speeds']})")
     p.add_argument(
-        "--speeds",
-        default="0.8,1.0,1.2,1.4,1.6",
-        help=f"evader speeds in [{lo}, {hi}] m/s (default: %(default)s)",
+        "--obstacles", help=f"obstacle counts, 0..{MAX_OBSTACLES} (default: {DEFAULT_GRID['obstacles']})"
     )
     p.add_argument(
-        "--obstacles", default="0,3,6,9", help=f"obstacle counts, 0..{MAX_OBSTACLES} (default: %(default)s)"
-    )
-    p.add_argument(
-        "--team-sizes", default="2", help=f"pursuers per team, 1..{MAX_PURSUERS} (default: %(default)s)"
+        "--team-sizes", help=f"pursuers per team, 1..{MAX_PURSUERS} (default: {DEFAULT_GRID['team_sizes']})"
     )
     p.add_argument("--episodes", type=int, default=150, help="episodes per condition, >= 1 (default: 150)")
     p.add_argument(
@@ -277,6 +299,7 @@ def main(argv: list[str] | None = None) -> None:
     ):
         if value is not None and value < low:
             fail(parser, f"{flag}: must be an integer >= {low}, got {value}")
+    _apply_table(parser, args)
     backend = _backend(parser, args)
     try:
         overrides = parse_assignments(args.override, "--override")
@@ -311,6 +334,7 @@ def main(argv: list[str] | None = None) -> None:
         n_records=len(records),
         backend=backend.name,
         protocol=args.protocol,
+        table=args.table,
     )
     out: Path = args.out
     write_outputs(out, run, specs, conds, records)

@@ -60,13 +60,14 @@ from psto_mj.comms import LinkConfig, SharedStateEstimator, TrackerConfig
 from psto_mj.control.controllers import clip_speed
 from psto_mj.geometry import quat_to_mat
 from psto_mj.perception.boundary import cast_boundary
-from psto_mj.perception.pipeline import IntentEncoder, proprio_vector
+from psto_mj.perception.pipeline import IntentEncoder, intent_vector, proprio_vector
 from psto_mj.sim2real.frames import Frame, FrameConfig, FrameStream
 from psto_mj.sim2real.logio import FlightLog, LogFormatError, LogWarning
 from psto_mj.sim2real.ood import BetaProbe, action_flags, summarize
 from psto_mj.sim2real.profiles import PROFILES, Team, TopicProfile, get_profile, parse_log_args, resolve_team
 from psto_mj.tasks.config import ArenaConfig, TaskConfig
 from psto_mj.tasks.lidar import LidarConfig, grid_pattern
+from psto_mj.tasks.perception import INTENT_SLOTS
 from psto_mj.validation import check_positive, check_vector
 
 __all__ = [
@@ -228,6 +229,12 @@ def replay_log(
         )  # fmt: skip
     if policy is None or isinstance(policy, (str, Path)):
         policy = load_policy(policy)
+    privileged = "critic" in getattr(policy, "obs_groups", ())
+    if privileged:
+        raise ValueError(
+            f"a {policy.kind} policy reads the simulator's privileged global_state, which a flight log "
+            "does not have; replay a policy that acts on what the drones sense (psto, separated)"
+        )
     trained_with = (getattr(policy, "meta", {}).get("task") or {}).get("predictor")
     predictor = predictor or trained_with or TaskConfig.predictor
     psto_cfg = policy.psto
@@ -382,7 +389,11 @@ def _step(
             clouds[i] = np.concatenate([clouds[i], wall]) if clouds[i].size else wall
     psto, evader_world = encoder.step(clouds, origin, frame.quat, est)
     proprio = proprio_vector(frame.quat, frame.vel, frame.omega, prev)
-    action = np.asarray(policy.act_arrays(psto, proprio), np.float64)
+    if "intent" in getattr(policy, "obs_groups", ()):  # the Separated-Input ablation
+        intent = intent_vector(*encoder.trajectories_body, encoder.cfg.r_max, INTENT_SLOTS)
+        action = np.asarray(policy.act_arrays(psto, proprio, intent=intent), np.float64)
+    else:
+        action = np.asarray(policy.act_arrays(psto, proprio), np.float64)
     command = clip_speed(action, float(policy.max_speed))
     ok = frame.replayed & frame.known & frame.fresh
     # Never a non-finite number in a valid row, whatever reached the encoder or the policy.

@@ -15,14 +15,24 @@ import numpy as np
 
 from psto_mj.comms import SharedStateEstimator
 from psto_mj.geometry import quat_to_mat
-from psto_mj.perception.pipeline import IntentEncoder, proprio_vector
-from psto_mj.tasks.config import TaskConfig
+from psto_mj.perception.pipeline import IntentEncoder, intent_vector, intent_vector_dim, proprio_vector
+from psto_mj.perception.psto import PSTOConfig
+from psto_mj.tasks.config import MAX_PURSUERS, TaskConfig
 from psto_mj.tasks.kernels import planar_clearance
 from psto_mj.tasks.lidar import Lidar, lidar_origins
 from psto_mj.tasks.state import DroneStates, Percept
 
 LOS_GEOMGROUP = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)
 """Line of sight is blocked by obstacles (group 0); drones are too small to hide the evader."""
+
+
+INTENT_SLOTS = MAX_PURSUERS - 1
+"""Teammate slots of the ``intent`` observation: one width for every team size."""
+
+
+def intent_dim(psto: PSTOConfig) -> int:
+    """Width of the ``intent`` observation for a PSTO configuration (its prediction horizon)."""
+    return intent_vector_dim(psto.horizon, INTENT_SLOTS)
 
 
 class Perception:
@@ -101,6 +111,7 @@ class Perception:
             evader_observed=observed,
             clouds=clouds,
             evader_prediction=evader_world,
+            intent=intent_vector(*self.intent.trajectories_body, cfg.psto.r_max, INTENT_SLOTS),
         )
 
     def _ground_truth(self, pos: np.ndarray, vel: np.ndarray, obstacles: np.ndarray) -> Percept:
@@ -126,6 +137,7 @@ class Perception:
             evader_observed=np.ones(n, dtype=bool),
             clouds=[np.zeros((0, 3), np.float32) for _ in range(n)],
             evader_prediction=np.full((n, p.horizon + 1, 3), np.nan),
+            intent=np.zeros((n, intent_dim(p)), np.float32),
         )
 
     def _line_of_sight(

@@ -38,7 +38,7 @@ from psto_mj.tasks.kernels import (
     outcome_code,
 )
 from psto_mj.tasks.lidar import Lidar
-from psto_mj.tasks.perception import Perception
+from psto_mj.tasks.perception import Perception, intent_dim
 from psto_mj.tasks.quadrotor import ANGULAR_DRAG, LINEAR_DRAG, Quadrotor, layout_indices
 from psto_mj.tasks.randomization import AirframeState
 from psto_mj.tasks.rewards import TERMS, dense_terms, total_reward
@@ -332,6 +332,7 @@ class PursuitTask(composer.Task):
             "global_state": (n, GLOBAL_STATE_DIM),
             "teammate_est": (n, n, 6),
             "evader_est": (n, 7),
+            "intent": (n, intent_dim(p)),
         }
 
     def _get(self, key: str) -> np.ndarray:

@@ -30,7 +30,10 @@ class Percept:
     ``teammate_est`` (N, N, 6) each pursuer's estimate of every teammate's pos/vel (NaN where it
     has none); ``evader_est`` (N, 7) its evader estimate and a valid flag; ``evader_observed``
     (N,) line of sight to the evader; ``clouds`` the N sensor-frame point clouds;
-    ``evader_prediction`` (N, horizon+1, 3) the predicted evader trajectory in the world frame.
+    ``evader_prediction`` (N, horizon+1, 3) the predicted evader trajectory in the world frame;
+    ``intent`` (N, D) float32 the predicted evader and teammate trajectories the PSTO's intent
+    channel encodes, as a flat vector (:func:`psto_mj.perception.pipeline.intent_vector`; zeros
+    with perception off, as the PSTO is).
     """
 
     psto: np.ndarray
@@ -40,7 +43,8 @@ class Percept:
     evader_observed: np.ndarray
     clouds: list[np.ndarray]
     evader_prediction: np.ndarray
+    intent: np.ndarray
 
 
-OBSERVED_PERCEPT = ("psto", "teammate_est", "evader_est")
+OBSERVED_PERCEPT = ("psto", "teammate_est", "evader_est", "intent")
 """The :class:`Percept` fields that are observations of the task as they are."""

@@ -95,8 +95,27 @@ TABLE_II: dict[tuple[int, int], tuple[float, float]] = {
 CONTROLLER_COLUMNS = {"psto": "PSTO", "angelani": "Angelani", "apf": "APF", "janosov": "Janosov"}
 """Our controller names -> the paper's column; trained policies (checkpoint or ONNX paths) map to
 PSTO, see :func:`paper_column`."""
-BASELINE_COLUMNS = {"reactive": "Purely Reactive", "velocity": "Velocity-Aware"}
+BASELINE_COLUMNS = {
+    "reactive": "Purely Reactive",
+    "velocity": "Velocity-Aware",
+    "separated": "Separated-Input",
+    "open": "OPEN",
+}
 """Learned baselines (by name, or a checkpoint's actor kind) -> the paper's column."""
+
+
+TABLES: dict[str, dict[str, str]] = {
+    # Table I: every method of the paper, 2-vs-1, in the paper's column order.
+    "paper-1": {
+        "controllers": "psto,angelani,apf,janosov,open,psto-1v1,reactive,velocity,separated",
+        "speeds": "0.8,1.0,1.2,1.4,1.6",
+        "obstacles": "0,3,6,9",
+        "team_sizes": "2",
+    },
+    # Table II: the one policy for 2, 3 and 4 pursuers against a 2.0 m/s evader.
+    "paper-2": {"controllers": "psto", "speeds": "2.0", "obstacles": "0,3,6", "team_sizes": "2,3,4"},
+}
+"""The paper's tables as evaluation grids (``python -m psto_mj.evaluate --table NAME``)."""
 
 
 def paper_column(controller: str, learned: bool = False, kind: str | None = None) -> str | None:

@@ -1,4 +1,5 @@
-"""The evaluation's figures: ``success_rate.png`` and ``capture_time.png`` against evader speed."""
+"""The evaluation's figures: ``success_rate.png`` and ``capture_time.png`` against evader speed, and
+for a paper table one figure per speed (``speed_<v>.png``: every controller beside the paper)."""
 
 from __future__ import annotations
 
@@ -64,4 +65,48 @@ def write_plots(
         fig.savefig(out / f"{kind}.png", dpi=110)
         plt.close(fig)
         files.append(f"{kind}.png")
+    return files
+
+
+def write_speed_plots(
+    out: Path, specs: Sequence[ControllerSpec], conds: Sequence[Condition], metrics: Metrics
+) -> list[str]:
+    """Per evader speed, SR (95 % CI bars) and CT (± std) of every controller as bars grouped by
+    condition (team size and obstacle count), the paper's value of the same method a black tick
+    on its bar. Returns the file names (``speed_<v>.png``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    width = 0.8 / len(specs)
+    files = []
+    for speed in sorted({c.speed for c in conds}):
+        cs = sorted((c for c in conds if c.speed == speed), key=lambda c: (c.team_size, c.obstacles))
+        several = len({c.team_size for c in cs}) > 1
+        names = [f"{c.team_size}v1, {c.obstacles}" if several else f"{c.obstacles} obst." for c in cs]
+        x = np.arange(len(cs))
+        fig, axes = plt.subplots(1, 2, figsize=(4 + 0.55 * len(cs) * max(len(specs), 2), 3.6))
+        for ax, (kind, ylabel) in zip(
+            axes, (("success_rate", "success rate (%)"), ("capture_time", "capture time (steps)"))
+        ):
+            for k, s in enumerate(specs):
+                y, err = _series(kind, [metrics[(s.label, c)] for c in cs])
+                xs = x + (k - (len(specs) - 1) / 2) * width
+                ax.bar(xs, y, width, yerr=np.nan_to_num(err), color=f"C{k}", capsize=2, label=s.label)
+                refs = [s.reference(c) or (None, None) for c in cs]
+                yr = np.array([r[kind == "capture_time"] for r in refs], dtype=float)  # None -> nan
+                ax.scatter(xs, yr, marker="_", s=120, color="black", zorder=3)
+            ax.set_xticks(x, names, fontsize=8)
+            ax.set_ylabel(ylabel)
+            ax.grid(axis="y", alpha=0.3)
+        fig.suptitle(f"evader {speed:g} m/s (black ticks: the paper's value)", fontsize=10)
+        handles, labels = axes[0].get_legend_handles_labels()
+        ncol = min(len(specs), 5)
+        fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
+        fig.tight_layout(rect=(0, 0.08 + 0.05 * ((len(specs) - 1) // 5), 1, 1))
+        name = f"speed_{speed:g}.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        files.append(name)
     return files

@@ -17,7 +17,7 @@ import numpy as np
 
 from psto_mj.evaluation.grid import Condition, ControllerSpec, EpisodeRecord, Metrics, summarize
 from psto_mj.evaluation.metrics import ConditionMetrics
-from psto_mj.evaluation.plots import write_plots
+from psto_mj.evaluation.plots import write_plots, write_speed_plots
 
 CSV_COLUMNS = [
     *("controller", "speed", "obstacles", "team_size", "episodes", "success_rate", "sr_ci_low"),
@@ -229,6 +229,8 @@ def write_outputs(
     metrics = summarize(specs, conds, records)
     write_csv(out / "results.csv", metrics)
     plots = write_plots(out, specs, conds, metrics)
+    if run.get("table"):
+        plots += write_speed_plots(out, specs, conds, metrics)
     write_report(out / "report.md", run, specs, conds, metrics, plots)
 
 
@@ -275,6 +277,7 @@ def run_metadata(
     n_records: int,
     backend: str = "local",
     protocol: str = "onboard",
+    table: str | None = None,
 ) -> dict[str, Any]:
     """``run.json``: what the report needs besides the episodes (settings, timing, version)."""
     from psto_mj.tasks import make_config
@@ -300,7 +303,7 @@ def run_metadata(
         "wall_s": wall_s,
         "episodes_per_s": n_records / wall_s,
         "version": version(),
-    }
+    } | ({"table": table} if table else {})
 
 
 def write_run(out: Path, run: dict[str, Any], records: Sequence[EpisodeRecord]) -> None:

@@ -42,6 +42,9 @@ class IntentEncoder:
         """Forget the prediction history (new episode or new log)."""
         self.predictor.reset(self.n)
         self._prev_pred: np.ndarray | None = None
+        # The body-frame evader (N, K+1, 3) and teammate (N, N-1, K+1, 3) trajectories the last
+        # step encoded: what intent_vector() turns into the Separated-Input ablation's vector.
+        self.trajectories_body: tuple[np.ndarray, np.ndarray] | None = None
 
     def step(
         self, clouds: list[np.ndarray], pos: np.ndarray, quat: np.ndarray, est: SharedEstimate
@@ -73,7 +76,37 @@ class IntentEncoder:
         world = np.concatenate([evader_world, mates.reshape(n, others.shape[1] * k1, 3)], axis=1)
         body = world_to_body(world, pos, quat)
         evader_body, mates_body = body[:, :k1], body[:, k1:].reshape(mates.shape)
+        self.trajectories_body = (evader_body, mates_body)
         return encode_batch(clouds, evader_body, mates_body, cfg, self.threads), evader_world
+
+
+def intent_vector_dim(horizon: int, mate_slots: int) -> int:
+    """Width of :func:`intent_vector`: per track (the evader, then ``mate_slots`` teammates) the
+    planar position of each of its ``horizon + 1`` points and a valid flag."""
+    return (1 + mate_slots) * (2 * (horizon + 1) + 1)
+
+
+def intent_vector(
+    evader_body: np.ndarray, mates_body: np.ndarray, r_max: float, mate_slots: int
+) -> np.ndarray:
+    """The intent the PSTO projects into its second channel, as a flat vector (N, D) float32.
+
+    The same predicted trajectories (``evader_body`` (N, K+1, 3), ``mates_body`` (N, M, K+1, 3),
+    body frame, NaN where unknown) without the grid: per track the planar points in units of
+    ``r_max`` and a valid flag, teammates in index order in ``mate_slots`` padded slots (zeros
+    and flag 0 where there is no teammate or no estimate). Unlike the PSTO it keeps points out of
+    LiDAR range: a vector has no cells to drop them from.
+    """
+    n, k1 = evader_body.shape[:2]
+    m = mates_body.shape[1]
+    if m > mate_slots:
+        raise ValueError(f"{m} teammates do not fit {mate_slots} slots")
+    tracks = np.full((n, 1 + mate_slots, k1, 2), np.nan)
+    tracks[:, 0] = evader_body[..., :2]
+    tracks[:, 1 : 1 + m] = mates_body[..., :2]
+    valid = np.isfinite(tracks).all(axis=(2, 3))
+    points = np.where(valid[..., None, None], tracks / r_max, 0.0).reshape(n, 1 + mate_slots, 2 * k1)
+    return np.concatenate([points, valid[..., None]], axis=-1).reshape(n, -1).astype(np.float32)
 
 
 @numba.njit(cache=True)

@@ -258,10 +258,9 @@ PRESETS: dict[str, dict[str, Any]] = {
         "learning_rate": 5e-4,
         "bc_episodes": 0,
     },
-    # The paper's MLP baselines, on the shipped policy's recipe (PPO end to end after the same
+    # The paper's learned baselines, on the shipped policy's recipe (PPO end to end after the same
     # warm start, same curriculum and settings): only the actor's inputs and network differ.
-    "reactive": {"actor": DEFAULT_BASELINE_CFGS["reactive"]},
-    "velocity": {"actor": DEFAULT_BASELINE_CFGS["velocity"]},
+    **{kind: {"actor": cfg} for kind, cfg in DEFAULT_BASELINE_CFGS.items()},
     # The paper's scale (1024 environments on a GPU in OmniDrones); use with many workers / torchrun.
     "paper": {
         "num_envs": 1032,

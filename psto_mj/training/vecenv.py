@@ -5,7 +5,8 @@ the parameter-shared actor sees one pursuer per row (MAPPO). The number of rows 
 while the curriculum grows the team: 24 rows are 12 worlds of 2, 8 of 3 or 6 of 4.
 
 Observation groups: ``psto`` (rows, 2, 6, 120) and ``proprio`` (rows, 12) for the actor,
-``critic`` (rows, GLOBAL_STATE_DIM) the agent-relative privileged state. Every row of a world
+``critic`` (rows, GLOBAL_STATE_DIM) the agent-relative privileged state, ``intent`` (rows, D) the
+PSTO's predicted trajectories as a vector (the Separated-Input ablation's input). Every row of a world
 gets the world's shared reward. ``step`` resets finished worlds itself; ``extras`` carries
 ``time_outs`` (episodes cut by the time limit, bootstrapped by PPO) and ``log`` (outcome rates,
 capture time, reward terms of the episodes that finished, and the curriculum stage).
@@ -31,6 +32,7 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from psto_mj.evaluation.parallel import LOCAL, Backend
+from psto_mj.policies.base import GROUP_KEYS
 from psto_mj.training.curriculum import Curriculum
 from psto_mj.training.workers import WorkerDied, WorkerHandle, WorldSpec, start_worker
 
@@ -173,7 +175,7 @@ class PursuitVecEnv(VecEnv):
         return [w.pid for w in self._workers]
 
     def _to_tensordict(self, parts: list[dict[str, np.ndarray]]) -> TensorDict:
-        cat = {k: np.concatenate([p[k] for p in parts]) for k in ("psto", "proprio", "critic")}
+        cat = {k: np.concatenate([p[k] for p in parts]) for k in GROUP_KEYS}
         return TensorDict({k: torch.from_numpy(v) for k, v in cat.items()}, batch_size=[self.num_envs])
 
     # ---------------------------------------------------------------- VecEnv API

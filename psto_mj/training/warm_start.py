@@ -31,6 +31,7 @@ class Demonstrations:
     psto: np.ndarray
     proprio: np.ndarray
     critic: np.ndarray
+    intent: np.ndarray
     action: np.ndarray
     returns: np.ndarray
     outcomes: list[str]
@@ -49,7 +50,14 @@ def _collect_episode(args: tuple) -> dict[str, Any]:
     env = _ENVS.get(stage.team_size, lambda: make_env(num_pursuers=stage.team_size, seed=seed, **overrides))
     env.task.configure_episodes(**stage.sample(np.random.default_rng(seed)))
     ctl = make_controller(controller)
-    rows: dict[str, list] = {"psto": [], "proprio": [], "critic": [], "action": [], "reward": []}
+    rows: dict[str, list] = {
+        "psto": [],
+        "proprio": [],
+        "critic": [],
+        "intent": [],
+        "action": [],
+        "reward": [],
+    }
     last_obs: list = [None]
 
     def on_step(e, ts, action) -> None:
@@ -58,6 +66,7 @@ def _collect_episode(args: tuple) -> dict[str, Any]:
             rows["psto"].append(o["psto"].astype(np.float16))
             rows["proprio"].append(o["proprio"])
             rows["critic"].append(o["global_state"])
+            rows["intent"].append(o["intent"])
             rows["action"].append(clip_speed(action, e.task.config.pursuer_max_speed).astype(np.float32))
             rows["reward"].append(float(ts.reward))
         last_obs[0] = ts.observation
@@ -100,7 +109,8 @@ def collect(
     finally:
         _ENVS.clear()  # environments built in this process are not needed after the warm start
     cat = {
-        k: np.concatenate([p[k] for p in parts]) for k in ("psto", "proprio", "critic", "action", "returns")
+        k: np.concatenate([p[k] for p in parts])
+        for k in ("psto", "proprio", "critic", "intent", "action", "returns")
     }
     return Demonstrations(**cat, outcomes=[p["outcome"] for p in parts])
 
@@ -127,6 +137,7 @@ def clone(
     gen = torch.Generator().manual_seed(seed)
     psto = torch.from_numpy(demos.psto)
     proprio, crit = torch.from_numpy(demos.proprio), torch.from_numpy(demos.critic)
+    intent = torch.from_numpy(demos.intent)
     target, returns = torch.from_numpy(demos.action), torch.from_numpy(demos.returns)
     critic.update_normalization(TensorDict({"critic": crit}, batch_size=[n]))
     stats: dict[str, float] = {}
@@ -136,7 +147,12 @@ def clone(
         for start in range(0, n - batch + 1, batch):
             idx = perm[start : start + batch]
             obs = TensorDict(
-                {"psto": psto[idx].float(), "proprio": proprio[idx], "critic": crit[idx]},
+                {
+                    "psto": psto[idx].float(),
+                    "proprio": proprio[idx],
+                    "critic": crit[idx],
+                    "intent": intent[idx],
+                },
                 batch_size=[len(idx)],
             )
             actor(obs, stochastic_output=True)  # updates the distribution's alpha, beta

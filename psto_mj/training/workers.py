@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from psto_mj.evaluation.parallel import Backend
+from psto_mj.policies.base import GROUP_KEYS
 from psto_mj.training.curriculum import StageMix
 
 
@@ -95,11 +96,7 @@ class Worlds:
     @staticmethod
     def _stack(timesteps) -> dict[str, np.ndarray]:
         obs = [ts.observation for ts in timesteps]
-        return {
-            "psto": np.concatenate([o["psto"] for o in obs]),
-            "proprio": np.concatenate([o["proprio"] for o in obs]),
-            "critic": np.concatenate([o["global_state"] for o in obs]),
-        }
+        return {group: np.concatenate([o[key] for o in obs]) for group, key in GROUP_KEYS.items()}
 
     def close(self) -> None:
         for env in self.envs:

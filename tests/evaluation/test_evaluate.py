@@ -155,6 +155,10 @@ def _usage_error(capsys: pytest.CaptureFixture, argv: list[str]) -> str:
             "--controller missing.onnx: policy file missing.onnx does not exist",
         ),
         ([], "--controller: give one or more of angelani, apf"),
+        (
+            ["--table", "paper-1", "--controller", "apf"],
+            "--table paper-1 sets the controllers (psto,angelani",
+        ),
     ],
 )
 def test_bad_input_fails_before_any_episode(
@@ -266,3 +270,20 @@ def test_the_1v1_ablation_flies_the_shipped_policy_alone_in_the_same_layouts(tmp
     assert env.task.config.num_pursuers == 1
     assert (by_hand.outcome, by_hand.steps) == (record["outcome"], record["steps"])
     assert round(by_hand.episode_return, 4) == record["episode_return"]
+
+
+def test_a_paper_table_sets_its_controllers_and_grid_and_draws_a_figure_per_speed(tmp_path: Path) -> None:
+    """``--table paper-2`` is Table II's grid (psto, 2.0 m/s, 2-4 pursuers) side by side with the
+    paper; an axis given as a flag narrows it."""
+    out = _run(
+        tmp_path, "t2", "--table", "paper-2", "--obstacles", "0", "--episodes", "1", "--workers", "1", *SHORT
+    )
+    run = json.loads((out / "run.json").read_text())
+    assert run["table"] == "paper-2" and run["compare"] is True
+    assert [c["label"] for c in run["controllers"]] == ["psto"]
+    assert run["conditions"] == [[2.0, 0, 2], [2.0, 0, 3], [2.0, 0, 4]]
+    assert (out / "speed_2.png").stat().st_size > 10_000
+    assert "![speed_2.png](speed_2.png)" in (out / "report.md").read_text()
+    plain = _run(tmp_path, "plain", "--controller", "hover", *TINY)
+    assert not list(plain.glob("speed_*.png"))  # only a paper table draws them
+    assert "table" not in json.loads((plain / "run.json").read_text())

@@ -1,4 +1,4 @@
-"""The paper's MLP baselines: what each one reads (and what it must not), ONNX, training presets."""
+"""The paper's learned baselines: what each one reads (and what it must not), ONNX, training presets."""
 
 from __future__ import annotations
 
@@ -76,7 +76,49 @@ def test_only_the_velocity_aware_baseline_sees_the_evaders_and_teammates_velocit
     assert changed(velocity, observation, "global_state", mate_vel, 0.5)
 
 
-@pytest.mark.parametrize("kind", ["reactive", "velocity"])
+def test_the_separated_input_ablation_gets_intent_only_as_a_vector(observation):
+    """Separated-Input: the LiDAR channel through a CNN, the intent channel not at all, the same
+    predicted trajectories as the intent vector."""
+    policy = baseline("separated")
+    assert observation["intent"].any()
+    assert not changed(policy, observation, "psto", (slice(None), 1), 0.7)
+    assert not changed(policy, observation, "global_state", (slice(None), slice(None)), 0.3)
+    assert changed(policy, observation, "psto", (slice(None), 0, slice(None), slice(0, 5)), 3.0)
+    assert changed(policy, observation, "intent", (slice(None), 0), 0.2)  # the evader's "now"
+    assert changed(policy, observation, "intent", (slice(None), 23), 0.2)  # the first teammate
+
+
+def test_open_gets_true_obstacle_and_teammate_states_and_no_lidar(observation):
+    policy = baseline("open")
+    assert policy.obs_groups == ["critic", "intent"]
+    assert not changed(policy, observation, "psto", (slice(None),), 3.0)
+    assert changed(policy, observation, "global_state", (slice(None), S["obstacles"].start), 0.2)
+    assert changed(policy, observation, "global_state", (slice(None), S["teammates"].start), 0.2)
+    assert changed(policy, observation, "intent", (slice(None), 20), 0.2)  # the evader's prediction
+    # A masked obstacle slot is not attended to: what it holds does not matter.
+    empty = S["obstacles"].start + 3 * 8
+    assert observation["global_state"][0, empty + 2] == 0.0
+    assert not changed(policy, observation, "global_state", (slice(None), slice(empty, empty + 2)), 0.5)
+
+
+def test_the_intent_vector_holds_the_psto_predictions_in_body_frame_units_of_r_max():
+    from psto_mj.perception.pipeline import intent_vector, intent_vector_dim
+
+    evader = np.zeros((2, 3, 3))
+    evader[0, :, 0] = [1.0, 2.0, 3.0]
+    evader[1] = np.nan  # pursuer 1 has no evader estimate
+    mates = np.full((2, 1, 3, 3), 5.0)
+    vec = intent_vector(evader, mates, r_max=10.0, mate_slots=3)
+    assert vec.shape == (2, intent_vector_dim(2, 3)) == (2, 28)
+    np.testing.assert_allclose(vec[0, :7], [0.1, 0, 0.2, 0, 0.3, 0, 1.0])
+    np.testing.assert_allclose(vec[1, :7], 0.0)
+    np.testing.assert_allclose(vec[:, 7:14], [[0.5] * 6 + [1.0]] * 2)
+    np.testing.assert_allclose(vec[:, 14:], 0.0)  # empty teammate slots
+    with pytest.raises(ValueError, match="slots"):
+        intent_vector(evader, np.zeros((2, 4, 3, 3)), 10.0, 3)
+
+
+@pytest.mark.parametrize("kind", ["reactive", "velocity", "separated", "open"])
 def test_a_baseline_round_trips_onnx_is_deterministic_and_within_the_speed_limit(kind, observation, tmp_path):
     policy = baseline(kind, 3)
     action = policy.act(observation)
@@ -88,18 +130,25 @@ def test_a_baseline_round_trips_onnx_is_deterministic_and_within_the_speed_limit
     onnx = LearnedPolicy(slim.export_onnx(tmp_path / f"{kind}.onnx"))
     assert onnx.kind == kind
     np.testing.assert_allclose(onnx.act(observation), action, atol=1e-5)
-    with pytest.raises(ValueError, match="needs global_state"):
-        policy.act_arrays(observation["psto"], observation["proprio"])
+    with pytest.raises(ValueError, match="needs (global_state|intent)"):
+        policy.act({k: v for k, v in observation.items() if k not in ("global_state", "intent")})
 
 
-@pytest.mark.parametrize("kind", ["reactive", "velocity"])
-def test_the_baseline_presets_train_on_the_shipped_recipe_with_their_own_actor(kind):
+@pytest.mark.parametrize(
+    "kind, groups, model",
+    [
+        ("reactive", ["psto", "proprio", "critic"], "psto_mj.policies.baselines:BaselineActor"),
+        ("velocity", ["psto", "proprio", "critic"], "psto_mj.policies.baselines:BaselineActor"),
+        ("separated", ["psto", "proprio", "intent"], "psto_mj.policies.baselines:SeparatedActor"),
+        ("open", ["critic", "intent"], "MLPModel"),
+    ],
+)
+def test_the_baseline_presets_train_on_the_shipped_recipe_with_their_own_actor(kind, groups, model):
     from psto_mj.training.config import make_config
 
     cfg, default = make_config(kind), make_config("default")
     rsl = cfg.rsl_rl_cfg(0.8)
-    assert rsl["obs_groups"]["actor"] == ["psto", "proprio", "critic"]
-    assert rsl["actor"]["class_name"] == "psto_mj.policies.baselines:BaselineActor"
-    assert rsl["actor"]["kind"] == kind
+    assert rsl["obs_groups"]["actor"] == groups
+    assert rsl["actor"]["class_name"] == model
     same = {k: v for k, v in vars(default).items() if k not in ("preset", "actor")}
     assert same == {k: v for k, v in vars(cfg).items() if k not in ("preset", "actor")}

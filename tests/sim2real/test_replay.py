@@ -243,3 +243,21 @@ def test_bless_names_what_changed():
     assert len(lines) == 2
     assert lines[0].startswith("psto: max |diff| 0.5 in 2 entries of 2 frames (5..6)")
     assert lines[1].startswith("valid: 1 entries flipped")
+
+
+def test_a_separated_input_policy_replays_on_the_intent_vector_and_a_privileged_one_is_refused():
+    from psto_mj.policies.learned import DEFAULT_BASELINE_CFGS, LearnedPolicy
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        separated = LearnedPolicy.untrained(1, actor_cfg=DEFAULT_BASELINE_CFGS["separated"])
+        out = replay_log(scenes.DATA / "static", [0, 1], 2, separated, boundary=None)
+        assert out.valid.any() and np.isfinite(out.action[out.valid]).all()
+        for kind in ("reactive", "open"):
+            with pytest.raises(ValueError, match="privileged global_state"):
+                replay_log(
+                    scenes.DATA / "static",
+                    [0, 1],
+                    2,
+                    LearnedPolicy.untrained(0, actor_cfg=DEFAULT_BASELINE_CFGS[kind]),
+                )

@@ -22,7 +22,7 @@ def test_observation_keys_shapes_and_dtypes():
     expected = {
         "psto": (3, 2, 6, 120), "proprio": (3, 12), "pursuer_pos": (3, 3), "pursuer_vel": (3, 3),
         "evader_pos": (3,), "evader_vel": (3,), "global_state": (3, GLOBAL_STATE_DIM),
-        "teammate_est": (3, 3, 6), "evader_est": (3, 7),
+        "teammate_est": (3, 3, 6), "evader_est": (3, 7), "intent": (3, 92),
     }  # fmt: skip
     assert {k: v.shape for k, v in obs.items()} == expected
     assert obs["psto"].dtype == np.float32 and obs["proprio"].dtype == np.float32

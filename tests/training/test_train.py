@@ -34,6 +34,7 @@ def test_vecenv_shapes_dtypes_and_auto_reset(vecenv):
     assert obs["psto"].shape == (12, 2, 6, 120) and obs["psto"].dtype == torch.float32
     assert obs["proprio"].shape == (12, 12) and obs["proprio"].dtype == torch.float32
     assert obs["critic"].shape == (12, GLOBAL_STATE_DIM) and obs["critic"].dtype == torch.float32
+    assert obs["intent"].shape == (12, 92) and obs["intent"].dtype == torch.float32
     finished = 0
     for _ in range(45):  # past the 40-step limit: every world ends and restarts once
         obs, rew, dones, extras = vecenv.step(torch.zeros(12, 2))
@@ -43,8 +44,8 @@ def test_vecenv_shapes_dtypes_and_auto_reset(vecenv):
         assert torch.equal(rew.view(6, 2)[:, 0], rew.view(6, 2)[:, 1])
         assert torch.equal(dones.view(6, 2)[:, 0], dones.view(6, 2)[:, 1])
         finished += int(dones.sum()) // 2
-        if "Outcome/timeout" in extras["log"]:
-            assert extras["time_outs"].any()
+        if "Outcome/timeout" in extras["log"]:  # the time limit is terminal, not an rsl-rl time-out
+            assert not extras["time_outs"].any()
     assert finished >= 6
     assert vecenv.episode_length_buf.max() < 40
 
