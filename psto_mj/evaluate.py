@@ -4,6 +4,8 @@ Writes to DIR: ``results.csv`` (a row per controller and condition, in fixed col
 ``report.md`` (tables in the layout of the paper's Tables I and II, the paper's figures as
 labelled reference columns), ``success_rate.png`` and ``capture_time.png``, and
 ``episodes.jsonl`` + ``run.json``, from which ``--rebuild DIR`` rewrites the others.
+``--merge DIR,DIR`` puts runs made apart on the same grid into one table (``--table paper-1``
+checks that they hold all of Table I's controllers).
 
 An episode's seed depends only on (speed, obstacles, team size, episode index, --seed), so
 every controller meets the same initial layouts (a paired comparison) and results.csv is
@@ -36,6 +38,7 @@ from psto_mj.evaluation.grid import (
     run_grid,
     summarize,
 )
+from psto_mj.evaluation.merge import merge_runs
 from psto_mj.evaluation.paper import TABLES, paper_column
 from psto_mj.evaluation.parallel import BACKENDS, Backend
 from psto_mj.evaluation.plots import write_plots
@@ -48,6 +51,7 @@ from psto_mj.evaluation.report import (
     write_outputs,
     write_report,
     write_run,
+    write_tables,
 )
 
 # The names this module offered before the grid, report and plots moved to psto_mj.evaluation.
@@ -188,6 +192,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="rewrite DIR's csv, report and plots from its episodes.jsonl",
     )
+    adv.add_argument(
+        "--merge",
+        action="append",
+        default=[],
+        metavar="DIR[,DIR...]",
+        help="write one report of runs made apart on the same grid (their results.csv and run.json; "
+        "repeatable); with --table, they must hold the table's controllers",
+    )
     return p
 
 
@@ -285,11 +297,37 @@ def _rebuild(parser: argparse.ArgumentParser, args: argparse.Namespace, argv: li
         print(f"rebuilt {args.out or src} from {len(records)} episodes")
 
 
+def _merge(parser: argparse.ArgumentParser, args: argparse.Namespace, argv: list[str]) -> None:
+    if args.controller or args.rebuild is not None:
+        fail(parser, "--merge: drop --controller and --rebuild (the runs to merge name their controllers)")
+    if args.out is None:
+        fail(parser, "--out: give the output directory of the merged report, e.g. --out results/table1")
+    srcs = [Path(v.strip()) for text in args.merge for v in text.split(",") if v.strip()]
+    order = TABLES[args.table]["controllers"].split(",") if args.table else []
+    try:
+        merged = merge_runs(srcs, order)
+    except ValueError as err:
+        fail(parser, f"--merge: {err}")
+    if args.table:
+        _apply_table(parser, args)
+        grid = _conditions(parser, args, merged.run["overrides"])
+        if set(grid) != set(merged.conds):
+            fail(parser, f"--merge: the runs' grid is not that of --table {args.table}")
+    run = {"command": "python -m psto_mj.evaluate " + shlex.join(argv)} | merged.run
+    run |= {"table": args.table} if args.table else {}
+    write_tables(args.out, run, merged.specs, merged.conds, merged.metrics)
+    write_run(args.out, run, None)
+    if not args.quiet:
+        print(f"merged {len(srcs)} runs ({len(merged.specs)} controllers) into {args.out}/report.md")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of ``python -m psto_mj.evaluate``."""
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.merge:
+        return _merge(parser, args, argv)
     if args.rebuild is not None:
         return _rebuild(parser, args, argv)
     for flag, value, low in (

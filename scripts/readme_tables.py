@@ -4,9 +4,14 @@
     python scripts/readme_tables.py policy results/psto_2v1/results.csv \
         --heuristics results/heuristics_2v1/results.csv
 
+    python scripts/readme_tables.py ordering results/table1_2v1/results.csv
+
 ``heuristics``: every heuristic's success rate here next to the paper's Table I.
 ``policy``: the learned policy's success rate with its 95 % interval and capture time, the
 paper's PSTO, and the best heuristic here in the same condition.
+``ordering``: each method's mean success rate and capture time over the grid here and in the
+paper, then the paper's claims about their order (PSTO >= Separated-Input >= Velocity-Aware >
+Purely Reactive > 1-vs-1; PSTO the fastest) counted cell by cell, here and in the paper.
 """
 
 from __future__ import annotations
@@ -16,7 +21,18 @@ import csv
 from collections import defaultdict
 from pathlib import Path
 
-from psto_mj.evaluation.paper import paper_column, paper_value
+from psto_mj.evaluation.paper import BASELINE_COLUMNS, CONTROLLER_COLUMNS, paper_column, paper_value
+
+COLUMNS = {**CONTROLLER_COLUMNS, **BASELINE_COLUMNS, "psto-1v1": "1-vs-1"}
+"""Our controller names -> the paper's Table I columns."""
+CLAIMS = [
+    ("psto", ">=", "separated"),
+    ("separated", ">=", "velocity"),
+    ("velocity", ">", "reactive"),
+    ("reactive", ">", "psto-1v1"),
+    ("psto", ">=", "open"),
+]
+"""The order of success rates the paper argues for, as (a, relation, b)."""
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
@@ -85,16 +101,63 @@ def policy_table(rows: list[dict[str, str]], heuristics: list[dict[str, str]]) -
     return "\n".join(lines)
 
 
+def _mean(values: list[float]) -> str:
+    values = [v for v in values if v == v]  # nan: no capture in a cell
+    return f"{sum(values) / len(values):.1f}" if values else "-"
+
+
+def ordering_table(rows: list[dict[str, str]]) -> str:
+    """Mean SR / CT per method, here and in the paper, and the paper's order claims cell by cell."""
+    sr: dict[str, dict[tuple[float, int], float]] = defaultdict(dict)
+    ct: dict[str, dict[tuple[float, int], float]] = defaultdict(dict)
+    for r in rows:
+        sr[r["controller"]][cell(r)] = 100 * float(r["success_rate"])
+        ct[r["controller"]][cell(r)] = float(r["capture_time_mean"] or "nan")
+    cells = sorted({cell(r) for r in rows})
+    ours = [c for c in COLUMNS if c in sr]
+
+    def paper(c: str, key: tuple[float, int], i: int) -> float:
+        value = paper_value(COLUMNS[c], key[0], key[1], 2)
+        return float("nan") if value is None or value[i] is None else value[i]
+
+    head = ["method", "paper's column", "mean SR here", "mean SR paper", "mean CT here", "mean CT paper"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for c in ours:
+        values = [c, COLUMNS[c], _mean([sr[c][k] for k in cells]), _mean([paper(c, k, 0) for k in cells])]
+        values += [_mean([ct[c][k] for k in cells]), _mean([paper(c, k, 1) for k in cells])]
+        lines.append("| " + " | ".join(values) + " |")
+    lines += ["", "| claim | cells where it holds here | in the paper |", "|---|---|---|"]
+    holds = {">=": lambda a, b: a >= b - 1e-9, ">": lambda a, b: a > b}
+    for a, rel, b in CLAIMS:
+        if a in sr and b in sr:
+            here = sum(holds[rel](sr[a][k], sr[b][k]) for k in cells)
+            there = sum(holds[rel](paper(a, k, 0), paper(b, k, 0)) for k in cells)
+            lines.append(f"| SR {a} {rel} {b} | {here} of {len(cells)} | {there} of {len(cells)} |")
+    if "psto" in ct:
+        rivals = [c for c in ours if c != "psto"]
+
+        def fastest(times: dict[str, float]) -> bool:
+            others = [times[c] for c in rivals if times[c] == times[c]]
+            return times["psto"] == times["psto"] and all(times["psto"] <= t for t in others)
+
+        here = sum(fastest({c: ct[c][k] for c in ours}) for k in cells)
+        there = sum(fastest({c: paper(c, k, 1) for c in ours}) for k in cells)
+        lines.append(f"| CT psto the lowest of all | {here} of {len(cells)} | {there} of {len(cells)} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     fmt = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=fmt)
-    parser.add_argument("table", choices=("heuristics", "policy"))
+    parser.add_argument("table", choices=("heuristics", "policy", "ordering"))
     parser.add_argument("results", type=Path, help="results.csv of python -m psto_mj.evaluate")
     parser.add_argument("--heuristics", type=Path, help="the heuristics' results.csv (policy table)")
     args = parser.parse_args()
     rows = read_rows(args.results)
     if args.table == "heuristics":
         print(heuristics_table(rows))
+    elif args.table == "ordering":
+        print(ordering_table(rows))
     else:
         if args.heuristics is None:
             parser.error("the policy table needs --heuristics results/heuristics_2v1/results.csv")

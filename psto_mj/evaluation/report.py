@@ -47,6 +47,23 @@ def write_csv(path: Path, metrics: Metrics) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+def read_csv(path: Path) -> Metrics:
+    """What :func:`write_csv` wrote: the metrics per (controller label, condition); writing them
+    again gives the same bytes. Raises ``OSError``, ``ValueError`` or ``KeyError`` on other files."""
+    lines = path.read_text().splitlines()
+    if not lines or lines[0].split(",") != CSV_COLUMNS:
+        raise ValueError(f"{path} is not a results.csv (its header is not {','.join(CSV_COLUMNS)})")
+    metrics: Metrics = {}
+    for line in lines[1:]:
+        row = dict(zip(CSV_COLUMNS, line.split(","), strict=True))
+        real = {k: float(row[k]) if row[k] else float("nan") for k in CSV_COLUMNS[5:10]}
+        count = {k: int(row[k]) for k in ("episodes", *CSV_COLUMNS[10:])}
+        captures = 0 if np.isnan(real["success_rate"]) else round(real["success_rate"] * count["episodes"])
+        cond = Condition(float(row["speed"]), int(row["obstacles"]), int(row["team_size"]))
+        metrics[(row["controller"], cond)] = ConditionMetrics(captures=captures, **count, **real)
+    return metrics
+
+
 # ---------------------------------------------------------------------------- report.md
 def _sr(m: ConditionMetrics) -> str:
     if not m.episodes:
@@ -178,6 +195,8 @@ def write_report(
     lines = [f"# Pursuit evaluation: {', '.join(s.label for s in specs)}", "", "```", run["command"], "```"]
     if run.get("rebuilt_by"):
         lines += ["", f"Outputs rebuilt from `episodes.jsonl` by `{run['rebuilt_by']}`."]
+    for part in run.get("merged_from", []):
+        lines += ["", f"Merged from `{part['dir']}` ({', '.join(part['controllers'])}): `{part['command']}`"]
     lines += [""] + _settings(run, specs, conds)
     lines += [
         "SR: success rate in % (capture within the time limit) with its 95 % Wilson interval; CT: mean "
@@ -225,8 +244,18 @@ def write_outputs(
     records: Sequence[EpisodeRecord],
 ) -> None:
     """results.csv, the plots and report.md from the episode records."""
+    write_tables(out, run, specs, conds, summarize(specs, conds, records))
+
+
+def write_tables(
+    out: Path,
+    run: dict[str, Any],
+    specs: Sequence[ControllerSpec],
+    conds: Sequence[Condition],
+    metrics: Metrics,
+) -> None:
+    """results.csv, the plots and report.md from the metrics of every controller and condition."""
     out.mkdir(parents=True, exist_ok=True)
-    metrics = summarize(specs, conds, records)
     write_csv(out / "results.csv", metrics)
     plots = write_plots(out, specs, conds, metrics)
     if run.get("table"):
@@ -306,10 +335,12 @@ def run_metadata(
     } | ({"table": table} if table else {})
 
 
-def write_run(out: Path, run: dict[str, Any], records: Sequence[EpisodeRecord]) -> None:
-    """``episodes.jsonl`` (one compact JSON object per episode, in grid order) and ``run.json``."""
-    with open(out / "episodes.jsonl", "w") as f:
-        f.writelines(json.dumps(dataclasses.asdict(r), separators=(",", ":")) + "\n" for r in records)
+def write_run(out: Path, run: dict[str, Any], records: Sequence[EpisodeRecord] | None) -> None:
+    """``episodes.jsonl`` (one compact JSON object per episode, in grid order) and ``run.json``;
+    ``records`` ``None`` (a merged run, which has no episodes): ``run.json`` only."""
+    if records is not None:
+        with open(out / "episodes.jsonl", "w") as f:
+            f.writelines(json.dumps(dataclasses.asdict(r), separators=(",", ":")) + "\n" for r in records)
     (out / "run.json").write_text(json.dumps(run, indent=1) + "\n")
 
 
@@ -324,9 +355,17 @@ def read_run(
     run = json.loads((src / "run.json").read_text())
     lines = (src / "episodes.jsonl").read_text().splitlines()
     records = [EpisodeRecord(**json.loads(line)) for line in lines if line.strip()]
-    specs = [
+    return run, run_specs(run), run_conditions(run), records
+
+
+def run_specs(run: dict[str, Any]) -> list[ControllerSpec]:
+    """The controllers of a ``run.json``."""
+    return [
         ControllerSpec(s["label"], s["source"], s["paper"], json.dumps(s.get("task_overrides", {})))
         for s in run["controllers"]
     ]
-    conds = [Condition(*c) for c in run["conditions"]]
-    return run, specs, conds, records
+
+
+def run_conditions(run: dict[str, Any]) -> list[Condition]:
+    """The conditions of a ``run.json``, in grid order."""
+    return [Condition(*c) for c in run["conditions"]]

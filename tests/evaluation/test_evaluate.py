@@ -77,6 +77,44 @@ def test_two_runs_and_worker_counts_give_identical_outputs(tmp_path: Path, monke
     assert (rebuilt / "results.csv").read_text() == csv
 
 
+def test_runs_made_apart_merge_into_the_run_made_together(tmp_path: Path) -> None:
+    """``--merge``: APF and Janosov evaluated apart give, merged, the CSV of one run of both; the
+    CSV reads back as it was written; a merged run can itself be merged."""
+    from psto_mj.evaluation.report import read_csv, write_csv
+
+    both = _run(tmp_path, "both", "--controller", "apf,janosov", "--compare", *TINY, "--workers", "1")
+    apf = _run(tmp_path, "apf", "--controller", "apf", *TINY, "--workers", "1")
+    jan = _run(tmp_path, "jan", "--controller", "janosov", *TINY, "--workers", "1")
+    merged = _run(tmp_path, "merged", "--merge", f"{apf},{jan}", "--quiet")
+    csv = (both / "results.csv").read_text()
+    assert (merged / "results.csv").read_text() == csv
+    write_csv(tmp_path / "again.csv", read_csv(both / "results.csv"))
+    assert (tmp_path / "again.csv").read_text() == csv
+    report = (merged / "report.md").read_text()
+    assert f"Merged from `{apf}` (apf)" in report and "| apf SR % | apf CT | janosov SR %" in report
+    run = json.loads((merged / "run.json").read_text())
+    assert [c["label"] for c in run["controllers"]] == ["apf", "janosov"] and run["episodes"] == 3
+    hover = _run(tmp_path, "hover", "--controller", "hover", *TINY, "--workers", "1")
+    again = _run(tmp_path, "again", "--merge", str(merged), "--merge", str(hover), "--quiet")
+    assert (again / "results.csv").read_text().splitlines()[1:3] == csv.splitlines()[1:3]
+
+
+def test_merging_runs_that_are_not_one_grid_fails(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    apf = _run(tmp_path, "apf", "--controller", "apf", *TINY, "--workers", "1")
+    seed1 = _run(tmp_path, "seed1", "--controller", "janosov", *TINY, "--workers", "1", "--seed", "1")
+    other = _run(tmp_path, "other", "--controller", "janosov", "--speeds", "1.0", *TINY[2:], "--workers", "1")
+    for argv, message in [
+        ([f"{apf},{seed1}"], f"--merge: {seed1} has seed = 1, {apf} has seed = 0: not one grid"),
+        ([f"{apf},{other}"], f"--merge: {other} and {apf} evaluate different conditions"),
+        ([f"{apf},{apf}"], f"--merge: {apf}: controller 'apf' is in two of the runs"),
+        ([str(tmp_path)], f"--merge: {tmp_path} needs the run.json and results.csv of an evaluation run"),
+        ([str(apf), "--table", "paper-1"], "--merge: no run has psto, angelani, janosov, open, psto-1v1"),
+    ]:
+        line = _usage_error(capsys, ["--merge", *argv, "--out", str(tmp_path / "m")])
+        assert message in line, line
+    assert not (tmp_path / "m").exists()
+
+
 def test_team_sizes_give_a_table_ii_layout(tmp_path: Path) -> None:
     grid = ["--speeds", "1.0", "--obstacles", "0", "--team-sizes", "2,3", "--episodes", "1"]
     out = _run(tmp_path, "t", "--controller", "hover", *grid, *SHORT, "--workers", "1")
