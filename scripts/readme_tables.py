@@ -5,8 +5,11 @@
         --heuristics results/heuristics_2v1/results.csv
 
     python scripts/readme_tables.py ordering results/table1_2v1/results.csv
+    python scripts/readme_tables.py heuristics results/table1_2v1/results.csv \
+        --controllers psto,separated,velocity,reactive,psto-1v1,open
 
-``heuristics``: every heuristic's success rate here next to the paper's Table I.
+``heuristics``: every controller's (or those of ``--controllers``) success rate here next to the
+paper's Table I.
 ``policy``: the learned policy's success rate with its 95 % interval and capture time, the
 paper's PSTO, and the best heuristic here in the same condition.
 ``ordering``: each method's mean success rate and capture time over the grid here and in the
@@ -52,8 +55,10 @@ def paper_sr(method: str | None, speed: float, obstacles: int) -> str:
     return "-" if value is None else f"{value[0]:.1f}"
 
 
-def heuristics_table(rows: list[dict[str, str]]) -> str:
-    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+def heuristics_table(rows: list[dict[str, str]], only: list[str] | None = None) -> str:
+    """Each controller's success rate here next to the paper's, cell by cell (``only``: these
+    controllers, in this order)."""
+    controllers = only or list(dict.fromkeys(r["controller"] for r in rows))
     by_cell: dict[tuple[float, int], dict[str, dict[str, str]]] = defaultdict(dict)
     for r in rows:
         by_cell[cell(r)][r["controller"]] = r
@@ -63,7 +68,7 @@ def heuristics_table(rows: list[dict[str, str]]) -> str:
         values = [f"{speed:.1f}", str(obstacles)]
         for c in controllers:
             here = f"{100 * float(entries[c]['success_rate']):.1f}" if c in entries else "-"
-            values += [here, paper_sr(paper_column(c), speed, obstacles)]
+            values += [here, paper_sr(COLUMNS.get(c) or paper_column(c), speed, obstacles)]
         lines.append("| " + " | ".join(values) + " |")
     return "\n".join(lines)
 
@@ -152,10 +157,15 @@ def main() -> None:
     parser.add_argument("table", choices=("heuristics", "policy", "ordering"))
     parser.add_argument("results", type=Path, help="results.csv of python -m psto_mj.evaluate")
     parser.add_argument("--heuristics", type=Path, help="the heuristics' results.csv (policy table)")
+    parser.add_argument("--controllers", help="a,b,...: these controllers, in this order (heuristics table)")
     args = parser.parse_args()
     rows = read_rows(args.results)
     if args.table == "heuristics":
-        print(heuristics_table(rows))
+        only = args.controllers.split(",") if args.controllers else None
+        missing = sorted(set(only or []) - {r["controller"] for r in rows})
+        if missing:
+            parser.error(f"{args.results} has no rows for {', '.join(missing)}")
+        print(heuristics_table(rows, only))
     elif args.table == "ordering":
         print(ordering_table(rows))
     else:
