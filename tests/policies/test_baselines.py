@@ -152,3 +152,22 @@ def test_the_baseline_presets_train_on_the_shipped_recipe_with_their_own_actor(k
     assert rsl["actor"]["class_name"] == model
     same = {k: v for k, v in vars(default).items() if k not in ("preset", "actor")}
     assert same == {k: v for k, v in vars(cfg).items() if k not in ("preset", "actor")}
+
+
+@pytest.mark.parametrize("kind", ["reactive", "velocity", "separated", "open"])
+def test_each_shipped_baseline_loads_by_name_on_the_shipped_budget_and_closes_on_a_slow_evader(
+    kind, observation, closest_approach
+):
+    from psto_mj.policies import make_controller
+    from psto_mj.policies.learned import shipped_policy_path
+
+    policy = make_controller(kind)
+    assert policy.kind == kind and policy.name == kind
+    assert shipped_policy_path(kind).stat().st_size < 2_000_000
+    # The same budget as the shipped PSTO policy: 325 iterations, 998,400 agent-steps.
+    assert policy.meta["iteration"] == 325 and policy.meta["samples"] == 998_400
+    action = policy.act(observation)
+    np.testing.assert_array_equal(policy.act(observation), action)
+    assert np.abs(action).max() <= policy.max_speed + 1e-6 and policy.max_speed == pytest.approx(0.8)
+    d0, closest, outcome = closest_approach(policy)
+    assert closest < d0 - 1.0 or outcome == "capture"
