@@ -11,6 +11,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 HEURISTICS = ROOT / "results/heuristics_2v1/results.csv"
 POLICY = ROOT / "results/psto_2v1/results.csv"
+TABLE_I = ROOT / "results/table1_learned_30ep/results.csv"
+LEARNED = "psto,separated,velocity,reactive,psto-1v1,open"
 
 
 def table(*args: str) -> str:
@@ -21,14 +23,26 @@ def table(*args: str) -> str:
 
 @pytest.mark.parametrize(
     "args",
-    [("heuristics", str(HEURISTICS)), ("policy", str(POLICY), "--heuristics", str(HEURISTICS))],
-    ids=["heuristics", "policy"],
+    [
+        ("heuristics", str(HEURISTICS)),
+        ("policy", str(POLICY), "--heuristics", str(HEURISTICS)),
+        ("heuristics", str(TABLE_I), "--controllers", LEARNED),
+    ],
+    ids=["heuristics", "policy", "learned"],
 )
 def test_readme_table_matches_the_committed_results(args):
     text = table(*args)
     assert text.count("\n") == 21  # header, rule and the 20 cells of the 2-vs-1 grid
     assert text in (ROOT / "README.md").read_text(), (
         f"README is out of date: paste `python scripts/readme_tables.py {' '.join(args)}`"
+    )
+
+
+def test_readme_ordering_of_table_i_is_the_committed_merge():
+    text = table("ordering", str(TABLE_I))
+    assert text.count("| SR ") == 5 and "CT psto the lowest" in text  # the paper's five claims and CT
+    assert text in (ROOT / "README.md").read_text(), (
+        f"README is out of date: paste `python scripts/readme_tables.py ordering {TABLE_I.relative_to(ROOT)}`"
     )
 
 
