@@ -25,9 +25,11 @@ from collections import defaultdict
 from pathlib import Path
 
 from psto_mj.evaluation.paper import BASELINE_COLUMNS, CONTROLLER_COLUMNS, paper_column, paper_value
+from psto_mj.policies import SOLO_NAME
 
-COLUMNS = {**CONTROLLER_COLUMNS, **BASELINE_COLUMNS, "psto-1v1": "1-vs-1"}
-"""Our controller names -> the paper's Table I columns."""
+_OURS = (*CONTROLLER_COLUMNS, *BASELINE_COLUMNS, SOLO_NAME)
+COLUMNS = {c: paper_column(c, learned=c in BASELINE_COLUMNS) for c in _OURS}
+"""Our controller names -> the paper's Table I columns (evaluation.paper's mapping)."""
 CLAIMS = [
     ("psto", ">=", "separated"),
     ("separated", ">=", "velocity"),

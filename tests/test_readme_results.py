@@ -38,7 +38,7 @@ def test_readme_table_matches_the_committed_results(args):
     )
 
 
-def test_readme_ordering_of_table_i_is_the_committed_merge():
+def test_readme_ordering_of_table_i_is_the_committed_results():
     text = table("ordering", str(TABLE_I))
     assert text.count("| SR ") == 5 and "CT psto the lowest" in text  # the paper's five claims and CT
     assert text in (ROOT / "README.md").read_text(), (
