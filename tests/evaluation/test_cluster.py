@@ -65,7 +65,9 @@ def test_a_killed_ray_worker_has_its_jobs_rerun_and_the_grid_completes_identical
         time.sleep(0.02)
     assert victims, "no Ray worker was seen running a job"
     os.kill(victims[0], signal.SIGKILL)
-    thread.join(timeout=120)
+    # Ray restarts the killed worker and reruns its jobs; on loaded CI cores (two other xdist
+    # workers busy) that took over two minutes once, so the bound only catches a real hang.
+    thread.join(timeout=600)
     assert not thread.is_alive() and not failure, failure
     assert not Path(f"/proc/{victims[0]}").exists()  # it was killed, mid-job
     assert (tmp_path / "results.csv").read_text() == local_csv[0]
