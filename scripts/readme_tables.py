@@ -13,8 +13,9 @@ paper's Table I.
 ``policy``: the learned policy's success rate with its 95 % interval and capture time, the
 paper's PSTO, and the best heuristic here in the same condition.
 ``ordering``: each method's mean success rate and capture time over the grid here and in the
-paper, then the paper's claims about their order (PSTO >= Separated-Input >= Velocity-Aware >
-Purely Reactive > 1-vs-1; PSTO the fastest) counted cell by cell, here and in the paper.
+paper and how its other episodes ended (collisions, timeouts, escapes), then the paper's claims
+about their order (PSTO >= Separated-Input >= Velocity-Aware > Purely Reactive > 1-vs-1; PSTO
+the fastest) counted cell by cell, here and in the paper.
 """
 
 from __future__ import annotations
@@ -117,9 +118,12 @@ def ordering_table(rows: list[dict[str, str]]) -> str:
     """Mean SR / CT per method, here and in the paper, and the paper's order claims cell by cell."""
     sr: dict[str, dict[tuple[float, int], float]] = defaultdict(dict)
     ct: dict[str, dict[tuple[float, int], float]] = defaultdict(dict)
+    ends: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))  # how the others end
     for r in rows:
         sr[r["controller"]][cell(r)] = 100 * float(r["success_rate"])
         ct[r["controller"]][cell(r)] = float(r["capture_time_mean"] or "nan")
+        for outcome in ("episodes", "collisions", "timeouts", "escapes"):
+            ends[r["controller"]][outcome] += int(r[outcome])
     cells = sorted({cell(r) for r in rows})
     ours = [c for c in COLUMNS if c in sr]
 
@@ -128,10 +132,13 @@ def ordering_table(rows: list[dict[str, str]]) -> str:
         return float("nan") if value is None or value[i] is None else value[i]
 
     head = ["method", "paper's column", "mean SR here", "mean SR paper", "mean CT here", "mean CT paper"]
+    head += ["collisions / timeouts / escapes here"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for c in ours:
         values = [c, COLUMNS[c], _mean([sr[c][k] for k in cells]), _mean([paper(c, k, 0) for k in cells])]
         values += [_mean([ct[c][k] for k in cells]), _mean([paper(c, k, 1) for k in cells])]
+        e = ends[c]
+        values.append(f"{e['collisions']} / {e['timeouts']} / {e['escapes']} of {e['episodes']}")
         lines.append("| " + " | ".join(values) + " |")
     lines += ["", "| claim | cells where it holds here | in the paper |", "|---|---|---|"]
     holds = {">=": lambda a, b: a >= b - 1e-9, ">": lambda a, b: a > b}

@@ -11,7 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 HEURISTICS = ROOT / "results/heuristics_2v1/results.csv"
 POLICY = ROOT / "results/psto_2v1/results.csv"
-TABLE_I = ROOT / "results/table1_learned_30ep/results.csv"
+TABLE_I = ROOT / "results/table1_2v1/results.csv"
 LEARNED = "psto,separated,velocity,reactive,psto-1v1,open"
 
 
@@ -44,6 +44,22 @@ def test_readme_ordering_of_table_i_is_the_committed_results():
     assert text in (ROOT / "README.md").read_text(), (
         f"README is out of date: paste `python scripts/readme_tables.py ordering {TABLE_I.relative_to(ROOT)}`"
     )
+
+
+def test_ordering_counts_every_episode_that_was_not_a_capture():
+    """Each method's collisions / timeouts / escapes are its cells' sums, and with its captures
+    they account for every one of its episodes."""
+    import csv
+
+    rows = list(csv.DictReader(TABLE_I.open()))
+    text = table("ordering", str(TABLE_I))
+    for name in {r["controller"] for r in rows}:
+        mine = [r for r in rows if r["controller"] == name]
+        ends = [sum(int(r[k]) for r in mine) for k in ("collisions", "timeouts", "escapes", "episodes")]
+        captures = sum(round(float(r["success_rate"]) * int(r["episodes"])) for r in mine)
+        assert captures + sum(ends[:3]) == ends[3] == 3000
+        row = text.split(f"| {name} |")[1].split("\n")[0]
+        assert f"| {ends[0]} / {ends[1]} / {ends[2]} of {ends[3]} |" in row
 
 
 CAUSE_ARMS = ("truth=results/heuristics_2v1_truth", "link=results/heuristics_2v1_ideal_link")
