@@ -48,16 +48,16 @@ def test_readme_ordering_of_table_i_is_the_committed_results():
 
 def test_ordering_counts_every_episode_that_was_not_a_capture():
     """Each method's collisions / timeouts / escapes are its cells' sums, and with its captures
-    they account for every one of its episodes."""
-    import csv
+    (and errors) they account for every one of its episodes."""
+    from psto_mj.evaluation.report import read_csv
 
-    rows = list(csv.DictReader(TABLE_I.open()))
+    metrics = read_csv(TABLE_I)
     text = table("ordering", str(TABLE_I))
-    for name in {r["controller"] for r in rows}:
-        mine = [r for r in rows if r["controller"] == name]
-        ends = [sum(int(r[k]) for r in mine) for k in ("collisions", "timeouts", "escapes", "episodes")]
-        captures = sum(round(float(r["success_rate"]) * int(r["episodes"])) for r in mine)
-        assert captures + sum(ends[:3]) == ends[3] == 3000
+    for name in {label for label, _ in metrics}:
+        mine = [m for (label, _), m in metrics.items() if label == name]
+        ends = [sum(getattr(m, k) for m in mine) for k in ("collisions", "timeouts", "escapes", "episodes")]
+        captures, errors = sum(m.captures for m in mine), sum(m.errors for m in mine)
+        assert captures + sum(ends[:3]) + errors == ends[3] == 3000
         row = text.split(f"| {name} |")[1].split("\n")[0]
         assert f"| {ends[0]} / {ends[1]} / {ends[2]} of {ends[3]} |" in row
 
