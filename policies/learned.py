@@ -130,7 +130,8 @@ def rsl_actor_cfg(actor_cfg: dict[str, Any], max_speed: float) -> dict[str, Any]
     if kind == "separated":
         return {"class_name": "psto_mj.policies.baselines:SeparatedActor", **cfg}
     # State actors: rsl-rl's MLPModel with an entity network in place of its MLP.
-    network = {k: cfg.pop(k) for k in ("hidden_dims", "entity_dim", "heads", "activation") if k in cfg}
+    network_keys = ("hidden_dims", "entity_dim", "heads", "activation", "proximity")
+    network = {k: cfg.pop(k) for k in network_keys if k in cfg}
     name = (
         "psto_mj.policies.baselines:AttentionNetwork"
         if kind == "open"

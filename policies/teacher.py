@@ -87,6 +87,13 @@ class EntitySetNetwork(HeadNetwork):
         hidden_dims: the head MLP's hidden layers.
         entity_dim: width of each teammate's and obstacle's embedding.
         activation: rsl-rl activation name.
+        proximity: length scale (arena radii) of the contact features; 0 for none. With it, each
+            teammate and obstacle also carries exp(-distance / proximity), and the head reads
+            the wall's exp(-clearance / proximity) and that times its outward normal. Positions
+            in arena radii put the last half metre before a wall within 0.06 of zero, where an
+            unnormalised MLP hardly tells contact from safety; these features span (0, 1] there.
+            They come last in every input, so :func:`widen_inputs` carries a network trained
+            without them over unchanged.
     """
 
     def __init__(
@@ -96,34 +103,54 @@ class EntitySetNetwork(HeadNetwork):
         hidden_dims: tuple[int, ...] | list[int] = (256, 128),
         entity_dim: int = 64,
         activation: str = "elu",
+        proximity: float = 0.0,
     ) -> None:
         super().__init__()
+        if not proximity >= 0.0:
+            raise ValueError(f"EntitySetNetwork: proximity must be >= 0 (arena radii), got {proximity}")
+        self.proximity = float(proximity)
+        extra = 1 if proximity > 0 else 0
         if input_dim != GLOBAL_STATE_DIM:
             raise ValueError(
                 f"EntitySetNetwork reads global_state ({GLOBAL_STATE_DIM} wide), got {input_dim}"
             )
         self.mates = MLP(
-            TEAMMATE_FEATURES - 1, entity_dim, [entity_dim], activation, last_activation=activation
+            TEAMMATE_FEATURES - 1 + extra, entity_dim, [entity_dim], activation, last_activation=activation
         )
         self.obstacles = MLP(
-            OBSTACLE_FEATURES, entity_dim, [entity_dim], activation, last_activation=activation
+            OBSTACLE_FEATURES + extra, entity_dim, [entity_dim], activation, last_activation=activation
         )
         s = GLOBAL_STATE_SLICES
         own = s["own"].stop - s["own"].start + s["evader"].stop - s["evader"].start
         scalars = s["scalars"].stop - s["scalars"].start
-        self.head = MLP(own + scalars + 1 + 4 * entity_dim, output_dim, list(hidden_dims), activation)
+        head_in = own + scalars + 1 + 4 * entity_dim + 3 * extra
+        self.head = MLP(head_in, output_dim, list(hidden_dims), activation)
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
         e = entities(x)
+        mates, obstacles = e["mates"], e["obstacles"]
+        scalars = x[:, GLOBAL_STATE_SLICES["scalars"]]
+        near: list[torch.Tensor] = []
+        if self.proximity > 0:
+            mates = torch.cat([mates, self._near(mates[..., :2].norm(dim=-1, keepdim=True))], dim=-1)
+            obstacles = torch.cat([obstacles, self._near(obstacles[..., 2:3])], dim=-1)
+            wall = self._near(scalars[:, :1])  # scalars[0]: the wall's clearance
+            own = e["own"][:, :2]
+            normal = own / own.norm(dim=-1, keepdim=True).clamp(min=1e-6)
+            near = [wall, wall * normal]
         parts = [
             e["own"],
             e["evader"],
             e["evader"][:, :2].norm(dim=-1, keepdim=True),
-            x[:, GLOBAL_STATE_SLICES["scalars"]],
-            _masked_pool(self.mates(e["mates"]), e["mates_mask"]),
-            _masked_pool(self.obstacles(e["obstacles"]), e["obstacles_mask"]),
+            scalars,
+            _masked_pool(self.mates(mates), e["mates_mask"]),
+            _masked_pool(self.obstacles(obstacles), e["obstacles_mask"]),
+            *near,
         ]
         return torch.cat(parts, dim=-1)
+
+    def _near(self, distance: torch.Tensor) -> torch.Tensor:
+        return torch.exp(-distance.clamp(min=0.0) / self.proximity)
 
 
 def onboard_state(

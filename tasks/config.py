@@ -31,6 +31,7 @@ MAX_PURSUERS = 4
 MAX_OBSTACLES = 9
 EVADER_SPEED_RANGE = (0.0, 2.5)
 PREDICTORS = ("lstm", "cv")
+FORMATIONS = ("pursuer", "evader")
 OUTCOMES = ("running", "capture", "collision", "escape", "timeout", "error")
 
 
@@ -82,6 +83,12 @@ class RewardConfig:
     """Weight of r_coord = exp(-(d_mean - d_des)^2 / 2 sigma^2), in [0, 1]."""
     w_form: float = 0.02
     """Weight of r_form = mean angle (rad) between closest-teammate and evader directions, in [0, pi]."""
+    formation: str = "pursuer"
+    """Where r_form's angle is measured. ``pursuer``: the paper's formula, between the directions
+    from pursuer i to its closest teammate and to the evader. That angle is pi/2 for two pursuers
+    side by side, pi for one behind the other and 0 for two flanking the evader, so it pays for
+    trailing rather than for the encirclement it is meant to promote. ``evader``: the angle at
+    the evader between i and its closest teammate (pi when they flank it, 0 side by side)."""
     w_safety: float = 0.5
     """Weight of r_obs = mean log(min(1, d_min / d_safety)) (<= 0)."""
     w_time: float = 0.1
@@ -109,8 +116,10 @@ class RewardConfig:
             ("sigma_coord", self.sigma_coord),
             ("d_safety", self.d_safety),
         )
+        check_choice("RewardConfig", "formation", self.formation, FORMATIONS)
         for f in dataclasses.fields(self):
-            check_real("RewardConfig", f.name, getattr(self, f.name))
+            if f.name != "formation":
+                check_real("RewardConfig", f.name, getattr(self, f.name))
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ def scales(cfg: RewardConfig) -> dict[str, float]:
 
 
 @numba.njit(cache=True)
-def _dense_kernel(pos, vel, epos, evel, min_range, d_des, sigma, d_safety):
+def _dense_kernel(pos, vel, epos, evel, min_range, d_des, sigma, d_safety, at_evader):
     n = pos.shape[0]
     closing = np.empty(n)
     uie = np.empty((n, 2))
@@ -57,10 +57,18 @@ def _dense_kernel(pos, vel, epos, evel, min_range, d_des, sigma, d_safety):
                         pairs += 1
                     if d < best:
                         best, bj = d, j
-            ux, uy = pos[bj, 0] - pos[i, 0], pos[bj, 1] - pos[i, 1]
-            if best > 1e-9:
-                ux, uy = ux / best, uy / best
-            cosang = min(max(ux * uie[i, 0] + uy * uie[i, 1], -1.0), 1.0)
+            if at_evader:
+                # The angle at the evader between i and its closest teammate: pi when they flank it.
+                ux, uy = pos[bj, 0] - epos[0], pos[bj, 1] - epos[1]
+                d = math.sqrt(ux * ux + uy * uy)
+                if d > 1e-9:
+                    ux, uy = ux / d, uy / d
+                cosang = min(max(-(ux * uie[i, 0] + uy * uie[i, 1]), -1.0), 1.0)
+            else:
+                ux, uy = pos[bj, 0] - pos[i, 0], pos[bj, 1] - pos[i, 1]
+                if best > 1e-9:
+                    ux, uy = ux / best, uy / best
+                cosang = min(max(ux * uie[i, 0] + uy * uie[i, 1], -1.0), 1.0)
             formation += math.acos(cosang) / n
         d_mean = total / pairs
         coordination = math.exp(-((d_mean - d_des) ** 2) / (2.0 * sigma * sigma))
@@ -85,6 +93,7 @@ def dense_terms(
     - pursuit: mean_i v_i + min_i v_i, with closing speed v_i = (v_i - v_e) . u_ie;
     - coordination: exp(-(d_mean - d_des)^2 / (2 sigma^2)), d_mean over all pairs (0 for N = 1);
     - formation: mean_i arccos(u_ci . u_ie), u_ci towards i's closest teammate (0 for N = 1);
+      with ``cfg.formation == "evader"`` the angle at the evader instead, arccos(u_ei . u_ec);
     - safety: mean_i log(min(1, d_min_i / d_safety));
     - time: -1.
     """
@@ -98,6 +107,7 @@ def dense_terms(
         cfg.d_des,
         cfg.sigma_coord,
         cfg.d_safety,
+        cfg.formation == "evader",
     )
     return {
         "pursuit": pursuit,

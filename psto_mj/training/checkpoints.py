@@ -86,24 +86,79 @@ def read_teacher(path: str | Path) -> dict[str, Any]:
     }
 
 
+WIDENING_OPTIONS: dict[str, Any] = {"proximity": 0.0}
+"""Actor options that only append inputs, with the value that means "none": an init actor
+trained without one starts an actor with it, through :func:`widen_inputs`."""
+
+
+def _narrow(actor_cfg: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in actor_cfg.items() if k not in WIDENING_OPTIONS}
+
+
 def read_init_actor(path: str | Path, actor_cfg: dict[str, Any]) -> dict[str, Any]:
-    """The policy file a new run's actor starts from, checked against the run's ``actor_cfg``."""
+    """The policy file a new run's actor starts from, checked against the run's ``actor_cfg``.
+
+    Its architecture must be the configuration's, or the configuration's less some of
+    :data:`WIDENING_OPTIONS`. A PPO checkpoint's critic comes along (``critic_state_dict``).
+    """
     data = read_teacher(path)
-    if data["actor_cfg"] != actor_cfg:
+    saved = data["actor_cfg"]
+    widened = all(saved.get(k, none) == none for k, none in WIDENING_OPTIONS.items())
+    if saved != actor_cfg and not (widened and _narrow(saved) == _narrow(actor_cfg)):
         raise PolicyLoadError(
-            f"init actor {path}: its architecture ({data['actor_cfg'].get('kind', 'psto')}) differs "
+            f"init actor {path}: its architecture ({saved.get('kind', 'psto')}) differs "
             "from the configuration's actor; start from a policy trained with the same actor settings"
         )
-    return data
+    critic = read_checkpoint(path, ACTOR_KEYS, "policy file").get("critic_state_dict")
+    return {**data, **({"critic_state_dict": critic} if critic is not None else {})}
 
 
-def load_actor_weights(alg: Any, data: dict[str, Any]) -> None:
-    """Start ``alg``'s actor (PPO) or student (distillation) from :func:`read_init_actor`'s ``data``."""
+def widen_inputs(saved: dict[str, torch.Tensor], target: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """``saved`` weights laid out for a network whose ``target`` state differs only by wider inputs.
+
+    A 2-D weight with more columns in ``target`` keeps the saved columns first and gets zeros
+    for the new ones, so the wider network computes what the saved one did until those weights
+    learn (the new inputs come last, as :class:`~psto_mj.policies.teacher.EntitySetNetwork`
+    appends them).
+    """
+    if set(saved) != set(target):
+        raise PolicyLoadError(
+            f"init actor: the weights do not fit (parameters {sorted(set(saved) ^ set(target))[:4]} differ)"
+        )
+    out = {}
+    for key, want in target.items():
+        have = saved[key]
+        if have.shape == want.shape:
+            out[key] = have
+        elif have.dim() == 2 and have.shape[0] == want.shape[0] and have.shape[1] < want.shape[1]:
+            wide = torch.zeros_like(want)
+            wide[:, : have.shape[1]] = have
+            out[key] = wide
+        else:
+            raise PolicyLoadError(
+                f"init actor: the weights do not fit ({key}: {tuple(have.shape)} against {tuple(want.shape)})"
+            )
+    return out
+
+
+def load_actor_weights(alg: Any, data: dict[str, Any]) -> bool:
+    """Start ``alg``'s actor (PPO) or student (distillation) from :func:`read_init_actor`'s ``data``,
+    widened where the configuration adds inputs; a PPO run also takes the file's critic where it
+    fits (so PPO does not start from an untrained value). True when the critic was taken."""
     model = alg.student if hasattr(alg, "student") else alg.actor
     try:
-        model.load_state_dict(data["actor_state_dict"], strict=True)
+        model.load_state_dict(widen_inputs(data["actor_state_dict"], model.state_dict()), strict=True)
     except RuntimeError as err:
         raise PolicyLoadError(f"init actor: the weights do not fit ({str(err).splitlines()[0]})") from err
+    critic, saved = getattr(alg, "critic", None), data.get("critic_state_dict")
+    if critic is None or saved is None:
+        return False
+    fits = set(saved) == set(critic.state_dict()) and all(
+        saved[k].shape == v.shape for k, v in critic.state_dict().items()
+    )
+    if fits:
+        critic.load_state_dict(saved, strict=True)
+    return fits
 
 
 def teacher_provenance(path: str | Path, teacher: dict[str, Any]) -> dict[str, Any]:

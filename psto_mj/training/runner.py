@@ -243,7 +243,13 @@ class TrainingRun:
             if teacher is not None:
                 load_into(self.runner.alg, teacher)  # an actor's weights: rsl-rl loads them as the teacher
             if init is not None:
-                load_actor_weights(self.runner.alg, init)
+                took_critic = load_actor_weights(self.runner.alg, init)
+                if not quiet:
+                    print(
+                        f"actor from {cfg.init_actor or 'the init policy'}; critic "
+                        f"{'from it too' if took_critic else 'untrained'}",
+                        file=sys.stderr,
+                    )
             elif teacher is None and cfg.bc_episodes > 0 and cfg.bc_controller:
                 self.warm_start()
 

@@ -140,3 +140,37 @@ def test_the_onboard_teacher_is_a_named_controller():
     again = run_episode(env, make_controller("teacher-onboard"), seed=3)
     assert (again.outcome, again.steps) == (result.outcome, result.steps)
     assert again.episode_return == result.episode_return
+
+
+PROXIMITY_CFG = {**DEFAULT_TEACHER_CFG, "proximity": 0.06}
+
+
+def test_the_contact_features_keep_the_teacher_permutation_invariant_and_widen_its_input():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        near = LearnedPolicy.untrained(0, actor_cfg=PROXIMITY_CFG)
+    plain = teacher(0)
+    # One more input per teammate and obstacle, three more in the head (wall, wall x normal).
+    net, base_net = near.actor.mlp, plain.actor.mlp
+    assert net.mates[0].in_features == base_net.mates[0].in_features + 1
+    assert net.obstacles[0].in_features == base_net.obstacles[0].in_features + 1
+    assert net.head[0].in_features == base_net.head[0].in_features + 3
+    rng = np.random.default_rng(1)
+    x = global_state(4, 7)
+    base = near.act_state(x)
+    np.testing.assert_allclose(near.act_state(permute_slots(x, TEAM, 5, 3, rng)), base, atol=1e-5)
+    np.testing.assert_allclose(near.act_state(permute_slots(x, OBST, 3, 7, rng)), base, atol=1e-5)
+
+
+def test_the_wall_feature_is_one_at_the_wall_and_vanishes_a_few_scales_inside():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        net = LearnedPolicy.untrained(0, actor_cfg=PROXIMITY_CFG).actor.mlp
+    x = torch.zeros(2, GLOBAL_STATE_DIM)
+    wall = GLOBAL_STATE_SLICES["scalars"].start
+    own = GLOBAL_STATE_SLICES["own"].start
+    x[:, own : own + 2] = torch.tensor([[0.0, 1.0], [0.6, 0.0]])  # at the wall; 0.4 radii inside
+    x[:, wall] = torch.tensor([0.0, 0.4])
+    features = net.features(x)[:, -3:].detach()
+    np.testing.assert_allclose(features[0].numpy(), [1.0, 0.0, 1.0], atol=1e-6)  # outward normal +y
+    np.testing.assert_allclose(features[1].numpy(), np.exp(-0.4 / 0.06) * np.array([1, 1, 0]), atol=1e-6)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -32,6 +34,29 @@ def test_coordination_gaussian_and_formation_angle():
     three = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 4.0]])
     t3 = dense_terms(three, np.zeros((3, 2)), evader, np.zeros(2), np.full(3, np.inf), CFG)
     assert t3["coordination"] == pytest.approx(np.exp(-(((3 + 4 + 5) / 3 - 3.0) ** 2) / (2 * 1.5**2)))
+
+
+def test_the_formation_angle_at_the_evader_pays_for_flanking_and_the_paper_s_for_trailing():
+    evader = np.array([0.0, 0.0])
+    flank = np.array([[-2.0, 0.0], [2.0, 0.0]])  # either side of the evader
+    abreast = np.array([[-2.0, -0.5], [-2.0, 0.5]])  # side by side, behind it
+    at_evader = dataclasses.replace(CFG, formation="evader")
+
+    def formation(pos, cfg):
+        return dense_terms(pos, np.zeros((2, 2)), evader, np.zeros(2), np.full(2, np.inf), cfg)["formation"]
+
+    assert formation(flank, at_evader) == pytest.approx(np.pi)
+    assert formation(flank, CFG) == pytest.approx(0.0)  # the paper's: the teammate is beyond the evader
+    # Abreast at 2 m behind, 1 m apart: the evader sees them 2 atan(0.25) apart, each pursuer
+    # sees its teammate at 90 deg - atan(0.25) from the evader.
+    assert formation(abreast, at_evader) == pytest.approx(2 * np.arctan(0.25))
+    assert formation(abreast, CFG) == pytest.approx(np.pi / 2 - np.arctan(0.25))
+    # Three pursuers at 120 deg: each one's closest teammate is 120 deg away at the evader.
+    ring = 2.0 * np.array([[np.cos(a), np.sin(a)] for a in 0.1 + np.arange(3) * 2 * np.pi / 3])
+    t = dense_terms(ring, np.zeros((3, 2)), evader, np.zeros(2), np.full(3, np.inf), at_evader)
+    assert t["formation"] == pytest.approx(2 * np.pi / 3)
+    with pytest.raises(ValueError, match="formation"):
+        dataclasses.replace(CFG, formation="ring")
 
 
 def test_single_pursuer_has_no_team_terms():

@@ -357,3 +357,41 @@ def test_the_time_limit_is_terminal_unless_asked_to_bootstrap(bootstrap):
     del saved["bootstrap_time_limit"]  # a checkpoint from before the option
     assert config_from_checkpoint(saved).bootstrap_time_limit is True
     assert make_config("smoke").bootstrap_time_limit is False
+
+
+def test_a_teacher_with_contact_features_starts_as_the_narrower_teacher_and_its_critic(tmp_path):
+    from psto_mj.policies.learned import DEFAULT_TEACHER_CFG
+    from psto_mj.training.runner import TrainingRun, train
+
+    tiny = {"num_envs": 12, "workers": 0, "steps_per_env": 8, "bc_episodes": 0, "save_interval": 1}
+    tiny["task"] = {"perception": False, "episode_steps": 40}
+    train(make_config("teacher", iterations=1, **tiny), tmp_path / "narrow", quiet=True)
+    narrow = tmp_path / "narrow" / "model_1.pt"
+    saved = torch.load(narrow, weights_only=False)
+    wide_cfg = {**DEFAULT_TEACHER_CFG, "proximity": 0.06}
+    run = TrainingRun(
+        make_config("teacher", actor=wide_cfg, init_actor=str(narrow), **tiny), None, quiet=True
+    )
+    try:
+        alg = run.runner.alg
+        for key, value in alg.critic.state_dict().items():
+            torch.testing.assert_close(value, saved["critic_state_dict"][key])
+        obs = run.env.get_observations()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            before = LearnedPolicy(narrow)
+        state = obs["critic"].numpy()
+        wide = alg.actor(obs).detach().numpy()
+        np.testing.assert_allclose(wide, before.act_state(state), atol=1e-5)  # the same function
+        # The new inputs' weights start at zero, the old ones where they were.
+        head = alg.actor.mlp.head[0].weight
+        assert torch.all(head[:, -3:] == 0) and torch.any(head[:, :-3] != 0)
+    finally:
+        run.close()
+    # A wider init actor does not narrow into a plainer configuration.
+    with pytest.raises(PolicyLoadError, match="architecture"):
+        wide_init = tmp_path / "wide.pt"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            LearnedPolicy.untrained(0, actor_cfg=wide_cfg).save(wide_init)
+        TrainingRun(make_config("teacher", init_actor=str(wide_init), **tiny), None, quiet=True)
