@@ -5,6 +5,8 @@
         --heuristics results/heuristics_2v1/results.csv
 
     python scripts/readme_tables.py ordering results/table1_2v1/results.csv
+    python scripts/readme_tables.py targets teacher=results/teacher_2v1/results.csv \
+        psto=results/psto_2v1/results.csv
     python scripts/readme_tables.py heuristics results/table1_2v1/results.csv \
         --controllers psto,separated,velocity,reactive,psto-1v1,open
 
@@ -16,15 +18,21 @@ paper's PSTO, and the best heuristic here in the same condition.
 paper and how its other episodes ended (collisions, timeouts, escapes), then the paper's claims
 about their order (PSTO >= Separated-Input >= Velocity-Aware > Purely Reactive > 1-vs-1; PSTO
 the fastest) counted cell by cell, here and in the paper.
+``targets``: per cell, each LABEL=results.csv's success rate and capture time beside the paper's
+PSTO and the learning targets (2-vs-1: >= 95 % at 0.8-1.0 m/s and >= 85 % at 1.2-1.6 m/s; 3- and
+4-vs-1, Table II: >= 85 %), and how many cells each meets (capture time within 15 % of the paper's
+counted apart).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import math
 from collections import defaultdict
 from pathlib import Path
 
+from psto_mj.evaluation.grid import Condition
 from psto_mj.evaluation.paper import BASELINE_COLUMNS, CONTROLLER_COLUMNS, paper_column, paper_value
 from psto_mj.policies import SOLO_NAME
 
@@ -160,15 +168,84 @@ def ordering_table(rows: list[dict[str, str]]) -> str:
     return "\n".join(lines)
 
 
+def target_sr(cond: Condition) -> float:
+    """The learning target for a cell, in % (2-vs-1: 95 up to 1.0 m/s, 85 above; larger teams 85)."""
+    return 95.0 if cond.team_size == 2 and cond.speed <= 1.0 else 85.0
+
+
+def targets_table(runs: list[tuple[str, Path]]) -> str:
+    """Each run's SR and CT per cell, the paper's PSTO and the target; then the cells met."""
+    from psto_mj.evaluation.report import read_csv
+
+    metrics = {label: {c: m for (_, c), m in read_csv(path).items()} for label, path in runs}
+    cells = sorted(
+        {c for per in metrics.values() for c in per}, key=lambda c: (c.team_size, c.speed, c.obstacles)
+    )
+    head = ["speed (m/s)", "obstacles", "team"]
+    head += [f"{label} {k}" for label, _ in runs for k in ("SR %", "CT")]
+    head += ["paper PSTO SR", "paper PSTO CT", "target SR"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    met = {label: [0, 0, 0] for label, _ in runs}  # SR met, CT within 15 %, cells
+    for c in cells:
+        paper = paper_value("PSTO", c.speed, c.obstacles, c.team_size)
+        values = [f"{c.speed:.1f}", str(c.obstacles), f"{c.team_size}v1"]
+        for label, _ in runs:
+            m = metrics[label].get(c)
+            if m is None:
+                values += ["-", "-"]
+                continue
+            sr, ct = 100 * m.success_rate, m.capture_time_mean
+            values += [f"{sr:.1f}", "-" if math.isnan(ct) else f"{ct:.1f}"]
+            met[label][0] += sr >= target_sr(c)
+            met[label][1] += (
+                paper is not None
+                and paper[1] is not None
+                and not math.isnan(ct)
+                and abs(ct / paper[1] - 1) <= 0.15
+            )
+            met[label][2] += 1
+        values += (
+            ["-", "-"]
+            if paper is None
+            else [f"{paper[0]:.1f}", "-" if paper[1] is None else f"{paper[1]:.1f}"]
+        )
+        values.append(f">= {target_sr(c):.0f}")
+        lines.append("| " + " | ".join(values) + " |")
+    lines.append("")
+    for label, (sr_ok, ct_ok, total) in met.items():
+        lines.append(
+            f"- {label}: SR target met in {sr_ok} of {total} cells, CT within 15 % of the paper's in {ct_ok}"
+        )
+    return "\n".join(lines)
+
+
+def _run(text: str) -> tuple[str, Path]:
+    label, sep, path = text.partition("=")
+    if not sep or not label:
+        raise argparse.ArgumentTypeError(f"expected LABEL=results.csv, got {text!r}")
+    return label, Path(path)
+
+
 def main() -> None:
     fmt = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=fmt)
-    parser.add_argument("table", choices=("heuristics", "policy", "ordering"))
-    parser.add_argument("results", type=Path, help="results.csv of python -m psto_mj.evaluate")
+    parser.add_argument("table", choices=("heuristics", "policy", "ordering", "targets"))
+    parser.add_argument(
+        "results", help="results.csv of python -m psto_mj.evaluate (targets: LABEL=results.csv ...)"
+    )
+    parser.add_argument("more", nargs="*", help="targets: further LABEL=results.csv")
     parser.add_argument("--heuristics", type=Path, help="the heuristics' results.csv (policy table)")
     parser.add_argument("--controllers", help="a,b,...: these controllers, in this order (heuristics table)")
     args = parser.parse_args()
-    rows = read_rows(args.results)
+    if args.table == "targets":
+        try:
+            print(targets_table([_run(t) for t in (args.results, *args.more)]))
+        except (argparse.ArgumentTypeError, OSError, ValueError) as err:
+            parser.error(str(err))
+        return
+    if args.more:
+        parser.error(f"{args.table} takes one results.csv")
+    rows = read_rows(Path(args.results))
     if args.table == "heuristics":
         only = args.controllers.split(",") if args.controllers else None
         missing = sorted(set(only or []) - {r["controller"] for r in rows})

@@ -13,6 +13,12 @@ HEURISTICS = ROOT / "results/heuristics_2v1/results.csv"
 POLICY = ROOT / "results/psto_2v1/results.csv"
 TABLE_I = ROOT / "results/table1_2v1/results.csv"
 LEARNED = "psto,separated,velocity,reactive,psto-1v1,open"
+TARGETS_2V1 = (
+    "teacher=results/teacher_2v1/results.csv",
+    "psto=results/psto_2v1/results.csv",
+    "psto seed 1=results/psto_2v1_seed1/results.csv",
+)
+TARGETS_TABLE_II = ("psto=results/table2_psto/results.csv", "teacher=results/table2_teacher/results.csv")
 
 
 def table(*args: str) -> str:
@@ -76,4 +82,18 @@ def test_readme_cause_study_is_the_committed_attribution():
         "README is out of date: paste `python -m psto_mj.evaluation.attribution results/heuristics_2v1 "
         + " ".join(arms)
         + "`"
+    )
+
+
+@pytest.mark.parametrize(
+    ("runs", "cells"), [(TARGETS_2V1, 20), (TARGETS_TABLE_II, 9)], ids=["2v1", "table-ii"]
+)
+def test_readme_targets_tables_are_the_committed_results(runs, cells):
+    text = table("targets", *(f"{label}={ROOT / path}" for label, path in (r.split("=") for r in runs)))
+    body, _, summary = text.partition("\n\n")
+    assert body.count("\n") == cells + 1  # header, rule, one line a cell
+    assert summary.count(f"of {cells} cells") == len(runs)
+    readme = (ROOT / "README.md").read_text()
+    assert text in readme, (
+        f"README is out of date: paste `python scripts/readme_tables.py targets {' '.join(runs)}`"
     )
