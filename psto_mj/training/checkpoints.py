@@ -72,17 +72,19 @@ def load_into(alg: Any, data: dict[str, Any]) -> None:
         ) from err
 
 
-def read_teacher(path: str | Path) -> dict[str, Any]:
-    """The policy file a distillation run learns from (a training checkpoint or a slim policy)."""
+def read_teacher(path: str | Path, extra: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The policy file a distillation run learns from (a training checkpoint or a slim policy);
+    ``extra`` keys come along where the file has them."""
     path = Path(path)
     if not path.is_file():
         raise PolicyLoadError(f"teacher checkpoint {path} does not exist")
     data = read_checkpoint(path, ACTOR_KEYS, "policy file")
     # A distillation checkpoint's actor is its student; the teacher is what it learned from.
+    kept = ("iteration", "samples", "wall_time", "max_speed", *extra)
     return {
         "actor_state_dict": data["actor_state_dict"],
         "actor_cfg": data["actor_cfg"],
-        **{k: data[k] for k in ("iteration", "samples", "wall_time", "max_speed") if k in data},
+        **{k: data[k] for k in kept if k in data},
     }
 
 
@@ -101,7 +103,7 @@ def read_init_actor(path: str | Path, actor_cfg: dict[str, Any]) -> dict[str, An
     Its architecture must be the configuration's, or the configuration's less some of
     :data:`WIDENING_OPTIONS`. A PPO checkpoint's critic comes along (``critic_state_dict``).
     """
-    data = read_teacher(path)
+    data = read_teacher(path, extra=("critic_state_dict",))
     saved = data["actor_cfg"]
     widened = all(saved.get(k, none) == none for k, none in WIDENING_OPTIONS.items())
     if saved != actor_cfg and not (widened and _narrow(saved) == _narrow(actor_cfg)):
@@ -109,8 +111,7 @@ def read_init_actor(path: str | Path, actor_cfg: dict[str, Any]) -> dict[str, An
             f"init actor {path}: its architecture ({saved.get('kind', 'psto')}) differs "
             "from the configuration's actor; start from a policy trained with the same actor settings"
         )
-    critic = read_checkpoint(path, ACTOR_KEYS, "policy file").get("critic_state_dict")
-    return {**data, **({"critic_state_dict": critic} if critic is not None else {})}
+    return data
 
 
 def widen_inputs(saved: dict[str, torch.Tensor], target: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
