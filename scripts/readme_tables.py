@@ -34,6 +34,7 @@ from pathlib import Path
 
 from psto_mj.evaluation.grid import Condition
 from psto_mj.evaluation.paper import BASELINE_COLUMNS, CONTROLLER_COLUMNS, paper_column, paper_value
+from psto_mj.evaluation.report import read_csv
 from psto_mj.policies import SOLO_NAME
 
 _OURS = (*CONTROLLER_COLUMNS, *BASELINE_COLUMNS, SOLO_NAME)
@@ -175,8 +176,6 @@ def target_sr(cond: Condition) -> float:
 
 def targets_table(runs: list[tuple[str, Path]]) -> str:
     """Each run's SR and CT per cell, the paper's PSTO and the target; then the cells met."""
-    from psto_mj.evaluation.report import read_csv
-
     metrics = {label: {c: m for (_, c), m in read_csv(path).items()} for label, path in runs}
     cells = sorted(
         {c for per in metrics.values() for c in per}, key=lambda c: (c.team_size, c.speed, c.obstacles)

@@ -105,8 +105,8 @@ def read_init_actor(path: str | Path, actor_cfg: dict[str, Any]) -> dict[str, An
     """
     data = read_teacher(path, extra=("critic_state_dict",))
     saved = data["actor_cfg"]
-    widened = all(saved.get(k, none) == none for k, none in WIDENING_OPTIONS.items())
-    if saved != actor_cfg and not (widened and _narrow(saved) == _narrow(actor_cfg)):
+    saved_plain = all(saved.get(k, none) == none for k, none in WIDENING_OPTIONS.items())
+    if saved != actor_cfg and not (saved_plain and _narrow(saved) == _narrow(actor_cfg)):
         raise PolicyLoadError(
             f"init actor {path}: its architecture ({saved.get('kind', 'psto')}) differs "
             "from the configuration's actor; start from a policy trained with the same actor settings"
