@@ -48,6 +48,8 @@ class Airframe:
     max_rotor_thrust: float
     motor_tau: float
     lidar_offset: tuple[float, float, float]
+    footprint_radius: float
+    """Planar radius of the collision geoms around the body's centre (what touches a wall), m."""
 
 
 @functools.cache
@@ -68,4 +70,21 @@ def airframe() -> Airframe:
         max_rotor_thrust=float(max(r.ctrlrange[1] for r in rotors)),
         motor_tau=float(rotors[0].dynprm[0]),
         lidar_offset=tuple(float(v) for v in model.site(LIDAR_SITE).pos),
+        footprint_radius=max(_planar_reach(model, model.geom(name).id) for name in COLLISION_GEOMS),
     )
+
+
+def _planar_reach(model, geom: int) -> float:
+    """How far from the body's centre, in the horizontal plane, geom ``geom`` reaches (m):
+    exact for level cylinders, capsules, spheres and boxes, the bounding sphere otherwise."""
+    import mujoco
+
+    size, kind = model.geom_size[geom], model.geom_type[geom]
+    t = mujoco.mjtGeom
+    if kind in (t.mjGEOM_CYLINDER, t.mjGEOM_CAPSULE, t.mjGEOM_SPHERE):
+        extent = float(size[0])
+    elif kind == t.mjGEOM_BOX:
+        extent = float(np.hypot(size[0], size[1]))
+    else:
+        extent = float(model.geom_rbound[geom])
+    return float(np.hypot(*model.geom_pos[geom][:2])) + extent

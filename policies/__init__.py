@@ -55,7 +55,7 @@ def make_controller(name: str | Path) -> Controller:
     if key.lower() == SOLO_NAME:
         policy = LearnedPolicy()
         policy.name = SOLO_NAME
-        policy.task_overrides = dict(SOLO_TASK)
+        policy.task_overrides = {**policy.task_overrides, **SOLO_TASK}
         return policy
     if key.lower() in BASELINE_NAMES:
         policy = LearnedPolicy(shipped=key.lower())

@@ -1,4 +1,5 @@
-"""Heuristic pursuers: APF (Khatib), Angelani (collective predation), Janosov (group chasing).
+"""Heuristic pursuers: APF (Khatib), Angelani (collective predation), Janosov (group chasing),
+and the intercept pincer (:mod:`psto_mj.policies.pincer`, not one of the paper's baselines).
 
 Formulations as in docs/baselines.md (public implementations of the three papers, scaled
 to a 9 m arena, 1.4 m capture radius and 0.8 m/s pursuers); each parameter below names its
@@ -398,6 +399,14 @@ def is_heuristic(spec: str) -> bool:
     return split_spec(spec)[0] in HEURISTICS
 
 
+# The pincer builds on the shared loop and repulsion above, so it registers after them (the
+# package's __init__ imports this module first, whichever heuristic is asked for).
+from psto_mj.policies.pincer import PincerParams, PincerPursuer  # noqa: E402
+
+HEURISTICS["pincer"] = PincerPursuer
+PARAMS["pincer"] = PincerParams
+
+
 __all__ = [
     "HEURISTICS",
     "PARAMS",
@@ -405,6 +414,7 @@ __all__ = [
     "AngelaniPursuer",
     "HoverController",
     "JanosovPursuer",
+    "PincerPursuer",
     "flat_params",
     "is_heuristic",
     "make_heuristic",

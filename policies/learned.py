@@ -208,6 +208,13 @@ def shipped_policy_path(name: str = "psto") -> Path:
     return Path(str(resources.files("psto_mj") / "data" / SHIPPED_POLICIES[name]))
 
 
+def flight_overrides(task: dict[str, Any] | None) -> dict[str, Any]:
+    """The TaskConfig overrides a policy flies with, from its training task (or its ONNX
+    metadata): the collision guard, when it trained behind one (its commands assume it)."""
+    guard = (task or {}).get("guard")
+    return {"guard": dict(guard)} if isinstance(guard, dict) and guard.get("enabled") else {}
+
+
 class LearnedPolicy(Controller):
     """A trained actor as a :class:`Controller`.
 
@@ -278,6 +285,7 @@ class LearnedPolicy(Controller):
         self.meta = {
             k: data.get(k) for k in ("iteration", "stage", "task", "samples", "wall_time") if k in data
         }
+        self.task_overrides = flight_overrides(data.get("task"))
         actor = build_actor(self.actor_cfg, self.psto, self.max_speed)
         try:
             actor.load_state_dict(data["actor_state_dict"])
@@ -302,6 +310,7 @@ class LearnedPolicy(Controller):
         self.max_speed = float(info["max_speed"])
         self.actor_cfg = info.get("actor_cfg", {})
         self.meta = info
+        self.task_overrides = flight_overrides(info)
         self._session = _session(model)
 
     def _attach_onnx_runtime(self) -> None:
@@ -347,6 +356,7 @@ class LearnedPolicy(Controller):
             "actor_cfg": self.actor_cfg,
         }
         info.update({k: v for k, v in self.meta.items() if k in ("iteration", "stage", "samples")})
+        info.update(self.task_overrides)
         if self.path is not None:
             info["source_sha256"] = _sha256(self.path)
         entry = model.metadata_props.add()

@@ -210,6 +210,7 @@ class OnboardTeacher(Controller):
     def __init__(self, policy: Controller) -> None:
         self.policy = policy
         self.name = f"{policy.name}-onboard"
+        self.task_overrides = dict(policy.task_overrides)
         self._held = np.full((0, 6), np.nan)
 
     def reset(self, config: TaskConfig) -> None:

@@ -14,6 +14,7 @@ from typing import Any
 
 from psto_mj.comms import LinkConfig, TrackerConfig
 from psto_mj.control.controllers import ControllerConfig
+from psto_mj.control.guard import GuardConfig
 from psto_mj.perception.psto import PSTOConfig
 from psto_mj.tasks.lidar import LidarConfig
 from psto_mj.validation import (
@@ -144,8 +145,14 @@ class EvaderConfig:
     """Hold time of a wander heading, s (uniform in the interval)."""
     wall_guard: float = 0.6
     """Clearance under which repulsion is added back while sliding along a wall, m."""
+    brake: bool = False
+    """Collision prevention on the evader's own commands (the margin and time constant of
+    ``TaskConfig.guard``). Without it the evader's repulsion brakes too late at 2.0 m/s, and it
+    flies out of the arena (an ``escape``) in a fifth to a half of the episodes; off by default so
+    the tables measured before it keep their meaning."""
 
     def __post_init__(self) -> None:
+        check_bool("EvaderConfig", "brake", self.brake)
         check_positive(
             "EvaderConfig",
             ("sense_radius", self.sense_radius),
@@ -222,6 +229,8 @@ class TaskConfig:
     evader: EvaderConfig = field(default_factory=EvaderConfig)
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    guard: GuardConfig = field(default_factory=GuardConfig)
+    """Collision prevention on the pursuers' commands (:mod:`psto_mj.control.guard`); off by default."""
     lidar: LidarConfig = field(default_factory=LidarConfig)
     link: LinkConfig = field(default_factory=LinkConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)

@@ -23,8 +23,9 @@ from dm_control import composer
 from dm_control.composer.observation import observable
 
 from psto_mj.control.controllers import CascadedController, clip_speed
+from psto_mj.control.guard import guard_velocity
 from psto_mj.geometry import quat_to_mat
-from psto_mj.models.constants import TOUCH_SENSOR
+from psto_mj.models.constants import TOUCH_SENSOR, airframe
 from psto_mj.palette import EVADER_RGBA, PURSUER_RGBA
 from psto_mj.tasks.arena import CircularArena, sample_layout
 from psto_mj.tasks.config import TaskConfig
@@ -63,6 +64,7 @@ class PursuitTask(composer.Task):
             self._arena.add_free_entity(drone)
         self.set_timesteps(control_timestep=cfg.control_dt, physics_timestep=cfg.physics_dt)
         self._controller = CascadedController(n + 1, cfg.physics_dt, config=cfg.controller)
+        self._footprint = airframe().footprint_radius
         self._evader_policy = APFEvader(
             cfg.evader,
             cfg.evader_speed,
@@ -222,7 +224,30 @@ class PursuitTask(composer.Task):
             state.pos[n, :2], state.vel[n, :2], state.pos[:n, :2], self.obstacles
         )
         self._controller.set_velocity(cmd, frame="heading", drones=slice(0, n))
-        self._controller.set_velocity(evader_cmd[None], frame="world", drones=slice(n, n + 1))
+        cfg = self.config
+        if cfg.guard.enabled:  # on the world-frame references set_velocity has just written
+            self._controller.v_ref[:n] = guard_velocity(
+                self._controller.v_ref[:n],
+                state.pos[:n],
+                self.obstacles,
+                cfg.arena.obstacle_size / 2,
+                cfg.arena.radius,
+                self._footprint,
+                cfg.guard,
+                cfg.pursuer_max_speed,
+            )
+        if cfg.evader.brake:
+            evader_cmd = guard_velocity(
+                evader_cmd,
+                state.pos[n : n + 1],
+                self.obstacles,
+                cfg.arena.obstacle_size / 2,
+                cfg.arena.radius,
+                self._footprint,
+                cfg.guard,
+                cfg.evader_speed,
+            )
+        self._controller.set_velocity(evader_cmd.reshape(1, 2), frame="world", drones=slice(n, n + 1))
 
     def before_substep(self, physics, action, random_state) -> None:
         touched = self._flight.run()

@@ -25,7 +25,7 @@ from psto_mj.policies.learned import (
 )
 from psto_mj.tasks.config import TaskConfig, apply_overrides
 from psto_mj.training.curriculum import DEFAULT_STAGES, Curriculum, Stage
-from psto_mj.validation import check_bool, check_choice, check_int, fail
+from psto_mj.validation import check_bool, check_choice, check_int, check_real, fail
 
 SCHEDULES = ("adaptive", "fixed")
 ALGORITHMS = ("ppo", "distillation")
@@ -108,6 +108,18 @@ class TrainConfig:
     bc_task: dict | None = None
     """TaskConfig overrides of the demonstration worlds (None: ``task``'s). The teacher trains
     without LiDAR but clones a heuristic that needs it to see obstacles."""
+    bc_kappa: float = 8.0
+    """Concentration (alpha + beta) the warm start holds the actor's Beta head near: 8 gives a
+    sampling spread of 0.27 m/s per axis at 0.8 m/s, 30 about 0.14 m/s."""
+    bc_dagger: int = 0
+    """DAgger rounds after the warm start's cloning: each flies ``bc_episodes`` episodes with the
+    cloned actor, labels every visited state with ``bc_controller`` and refits on all the
+    demonstrations so far (the clone learns to recover from its own mistakes)."""
+    critic_warmup: int = 0
+    """PPO iterations at the start of a run in which only the critic learns. A critic fitted to
+    a demonstrator's returns misjudges the sampling policy's, and its advantages unlearn the
+    clone: the pincer's clone fell from 55 to 15-25 % captures at 1.6 m/s within 25-50
+    iterations without a warm-up (measured)."""
 
     def __post_init__(self) -> None:
         owner = "TrainConfig"
@@ -126,6 +138,9 @@ class TrainConfig:
         check_choice(owner, "schedule", self.schedule, SCHEDULES)
         check_choice(owner, "algorithm", self.algorithm, ALGORITHMS)
         check_int(owner, "gradient_length", self.gradient_length, lo=1)
+        check_int(owner, "critic_warmup", self.critic_warmup, lo=0)
+        check_int(owner, "bc_dagger", self.bc_dagger, lo=0)
+        check_real(owner, "bc_kappa", self.bc_kappa, 2.0, 1000.0, lo_open=True)
         if self.algorithm == "distillation" and not self.teacher_checkpoint:
             fail(owner, "teacher_checkpoint", "a policy file for distillation (--teacher PATH)", "")
         if (self.num_envs * self.steps_per_env) % self.mini_batches:

@@ -17,6 +17,7 @@ import dataclasses
 import json
 import os
 import sys
+import tempfile
 import time
 from collections import deque
 from collections.abc import Callable
@@ -68,7 +69,20 @@ class _LearnerThreads:
 
 
 class PursuitPPO(_LearnerThreads, PPO):
-    """rsl-rl's PPO with the thread policy of :class:`_LearnerThreads`."""
+    """rsl-rl's PPO with the thread policy of :class:`_LearnerThreads`; while ``freeze_actor``
+    is set, an update trains the critic alone (the actor's parameters get no gradient, so the
+    optimiser leaves them as they are)."""
+
+    freeze_actor = False
+
+    def update(self) -> tuple[dict[str, float], dict[str, float]]:
+        if not self.freeze_actor:
+            return super().update()
+        self.actor.requires_grad_(False)
+        try:
+            return super().update()
+        finally:
+            self.actor.requires_grad_(True)
 
 
 class PursuitDistillation(_LearnerThreads, Distillation):
@@ -260,7 +274,7 @@ class TrainingRun:
 
     def warm_start(self) -> None:
         """Clone ``bc_controller`` into the actor (and fit the critic) before the first PPO iteration."""
-        from psto_mj.training.warm_start import clone, collect
+        from psto_mj.training.warm_start import collect
 
         cfg = self.cfg
         t0 = time.time()
@@ -269,27 +283,66 @@ class TrainingRun:
         # demonstrations, a few hundred episodes once, run on this machine's processes (their
         # seeds do not depend on where they run).
         workers = cfg.workers if cfg.backend == "local" else min(cfg.workers, os.cpu_count() or 1)
-        demos = collect(
-            cfg.bc_controller,
-            stages,
-            cfg.bc_episodes,
-            cfg.task if cfg.bc_task is None else cfg.bc_task,
-            workers,
-            cfg.seed,
-            cfg.gamma,
-            progress=not self.quiet,
-        )
-        torch.set_num_threads(max(1, cfg.learner_threads))
-        stats = clone(self.runner.alg, demos, cfg.bc_epochs, seed=cfg.seed, progress=not self.quiet)
+        task = cfg.task if cfg.bc_task is None else cfg.bc_task
+        show = not self.quiet
+        demos = collect(cfg.bc_controller, stages, cfg.bc_episodes, task, workers, cfg.seed, cfg.gamma, show)
+        capture_rate = demos.outcomes.count("capture") / len(demos.outcomes)
+        stats = self._clone(demos)
+        demos, rounds = self._dagger(demos, stages, task, workers)
         self.wall += time.time() - t0
         stats.update(
             samples=len(demos),
             seconds=round(time.time() - t0, 1),
             controller=cfg.bc_controller,
-            capture_rate=demos.outcomes.count("capture") / len(demos.outcomes),
+            capture_rate=capture_rate,
         )
+        if rounds:
+            stats["dagger"] = rounds
         if self.out is not None and self.rank == 0:
             (self.out / "warm_start.json").write_text(json.dumps(stats, indent=2))
+
+    def _dagger(self, demos: Any, stages: list, task: dict, workers: int) -> tuple[Any, list[dict]]:
+        """``bc_dagger`` rounds: fly the clone, label with ``bc_controller``, refit on everything."""
+        from psto_mj.training.warm_start import collect, merge
+
+        cfg, rounds = self.cfg, []
+        with tempfile.TemporaryDirectory() as tmp:
+            actor = Path(tmp) / "actor.pt"
+            for r in range(cfg.bc_dagger):
+                save_checkpoint(actor, self.checkpoint())  # what the workers fly
+                flown = collect(
+                    str(actor),
+                    stages,
+                    cfg.bc_episodes,
+                    task,
+                    workers,
+                    cfg.seed + 1 + r,
+                    cfg.gamma,
+                    not self.quiet,
+                    labeler=cfg.bc_controller,
+                )
+                demos = merge([demos, flown])
+                fit = self._clone(demos)
+                rate = flown.outcomes.count("capture") / len(flown.outcomes)
+                rounds.append({"round": r + 1, "capture_rate": rate, "samples": len(demos), **fit})
+        return demos, rounds
+
+    def _clone(self, demos: Any) -> dict[str, float]:
+        from psto_mj.training.warm_start import clone
+
+        cfg = self.cfg
+        torch.set_num_threads(max(1, cfg.learner_threads))
+        try:
+            return clone(
+                self.runner.alg,
+                demos,
+                cfg.bc_epochs,
+                kappa=cfg.bc_kappa,
+                seed=cfg.seed,
+                progress=not self.quiet,
+            )
+        finally:
+            torch.set_num_threads(1)
 
     def checkpoint(self) -> dict[str, Any]:
         """The payload of a checkpoint of the run as it stands."""
@@ -314,6 +367,7 @@ class TrainingRun:
         if self.out is not None and self.rank == 0:
             self._progress = ProgressLog(self.out, self.iteration)
         self._last = time.time()
+        self._hold_actor(self.iteration)
         try:
             self.runner.learn(iterations)
         except KeyboardInterrupt:
@@ -352,6 +406,7 @@ class TrainingRun:
         )
         if self._progress is not None:
             self._progress.write(row)
+        self._hold_actor(it + 1)
         self._bar.update(1)
         self._bar.set_postfix(
             stage=row["stage"],
@@ -359,6 +414,11 @@ class TrainingRun:
             ret=f"{row['mean_return']:.1f}",
             fps=int(row["samples_per_s"]),
         )
+
+    def _hold_actor(self, next_iteration: int) -> None:
+        """Freeze the actor for the next PPO update while the critic warms up (``critic_warmup``)."""
+        if isinstance(self.runner.alg, PursuitPPO):
+            self.runner.alg.freeze_actor = next_iteration < self.cfg.critic_warmup
 
     def close(self) -> None:
         self.env.close()

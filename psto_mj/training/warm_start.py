@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from psto_mj.evaluation.parallel import EnvCache, map_jobs, single_threaded_torch
+from psto_mj.policies.base import Controller
 from psto_mj.tasks.config import MAX_PURSUERS
 from psto_mj.training.curriculum import Stage
 
@@ -40,8 +41,25 @@ class Demonstrations:
         return len(self.action)
 
 
+class _Labelled(Controller):
+    """Flies ``actor`` and keeps what ``labeler`` would have done in the same observation (DAgger)."""
+
+    def __init__(self, actor: Controller, labeler: Controller) -> None:
+        self.actor, self.labeler = actor, labeler
+        self.label = np.zeros((0, 2))
+
+    def reset(self, config: Any) -> None:
+        super().reset(config)
+        self.actor.reset(config)
+        self.labeler.reset(config)
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        self.label = self.labeler.act(obs)
+        return self.actor.act(obs)
+
+
 def _collect_episode(args: tuple) -> dict[str, Any]:
-    controller, stage, overrides, seed, gamma = args
+    controller, stage, overrides, seed, gamma, labeler = args
     from psto_mj.control.controllers import clip_speed
     from psto_mj.policies import make_controller
     from psto_mj.policies.rollout import run_episode
@@ -50,6 +68,8 @@ def _collect_episode(args: tuple) -> dict[str, Any]:
     env = _ENVS.get(stage.team_size, lambda: make_env(num_pursuers=stage.team_size, seed=seed, **overrides))
     env.task.configure_episodes(**stage.sample(np.random.default_rng(seed)))
     ctl = make_controller(controller)
+    if labeler:
+        ctl = _Labelled(ctl, make_controller(labeler))
     rows: dict[str, list] = {
         "psto": [],
         "proprio": [],
@@ -67,7 +87,8 @@ def _collect_episode(args: tuple) -> dict[str, Any]:
             rows["proprio"].append(o["proprio"])
             rows["critic"].append(o["global_state"])
             rows["intent"].append(o["intent"])
-            rows["action"].append(clip_speed(action, e.task.config.pursuer_max_speed).astype(np.float32))
+            label = ctl.label if labeler else action
+            rows["action"].append(clip_speed(label, e.task.config.pursuer_max_speed).astype(np.float32))
             rows["reward"].append(float(ts.reward))
         last_obs[0] = ts.observation
 
@@ -93,13 +114,18 @@ def collect(
     seed: int,
     gamma: float,
     progress: bool = True,
+    labeler: str = "",
 ) -> Demonstrations:
-    """Run ``episodes`` heuristic episodes, cycling through ``stages``, in ``workers`` processes
-    (0 or 1: in this one); episode ``i`` has the seed ``seed * 100_003 + i`` wherever it runs."""
+    """Run ``episodes`` episodes of ``controller`` (a heuristic's name or a policy file), cycling
+    through ``stages``, in ``workers`` processes (0 or 1: in this one); episode ``i`` has the seed
+    ``seed * 100_003 + i`` wherever it runs. The actions are the controller's own, or with
+    ``labeler`` what that controller would have done in each visited state (DAgger); the returns
+    are always those of the episodes flown."""
     from tqdm import tqdm
 
     jobs = [
-        (controller, stages[i % len(stages)], overrides, seed * 100_003 + i, gamma) for i in range(episodes)
+        (controller, stages[i % len(stages)], overrides, seed * 100_003 + i, gamma, labeler)
+        for i in range(episodes)
     ]
     # In this process, torch keeps the learner's thread count.
     init = single_threaded_torch if workers > 1 else None
@@ -113,6 +139,13 @@ def collect(
         for k in ("psto", "proprio", "critic", "intent", "action", "returns")
     }
     return Demonstrations(**cat, outcomes=[p["outcome"] for p in parts])
+
+
+def merge(parts: list[Demonstrations]) -> Demonstrations:
+    """One set of demonstrations from several (DAgger aggregates every round's)."""
+    names = ("psto", "proprio", "critic", "intent", "action", "returns")
+    cat = {k: np.concatenate([getattr(p, k) for p in parts]) for k in names}
+    return Demonstrations(**cat, outcomes=[o for p in parts for o in p.outcomes])
 
 
 def clone(

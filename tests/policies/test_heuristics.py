@@ -147,7 +147,7 @@ def test_without_an_evader_estimate_the_last_command_is_kept():
     np.testing.assert_array_equal(c.act(observation([(0.0, 0.0)], None)), chase)
 
 
-@pytest.mark.parametrize("name", ["apf", "angelani", "janosov"])
+@pytest.mark.parametrize("name", ["apf", "angelani", "janosov", "pincer"])
 def test_commands_respect_the_speed_limit_on_random_scenes(name):
     rng = np.random.default_rng(7)
     c = make_controller(name)
@@ -172,7 +172,7 @@ def test_hover_returns_zeros():
     np.testing.assert_array_equal(c.act(observation([(0.0, 0.0), (1.0, 0.0)], (3.0, 0.0))), 0.0)
 
 
-@pytest.mark.parametrize("name", ["apf", "angelani", "janosov"])
+@pytest.mark.parametrize("name", ["apf", "angelani", "janosov", "pincer"])
 def test_heuristics_close_on_a_slow_evader_in_a_real_episode(name, closest_approach):
     d0, closest, outcome = closest_approach(make_controller(name), steps=60)
     assert outcome in ("running", "capture")

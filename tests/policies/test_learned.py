@@ -3,6 +3,7 @@ its ONNX export gives the torch actor's actions."""
 
 from __future__ import annotations
 
+import json
 import warnings
 
 import numpy as np
@@ -101,3 +102,24 @@ def test_a_stale_sibling_is_not_used(shipped, tmp_path):
     np.testing.assert_allclose(fast.act_arrays(psto, proprio), shipped.act_arrays(psto, proprio), atol=1e-5)
     with pytest.raises(ValueError, match="runtime must be one of"):
         LearnedPolicy(ckpt, runtime="tensorrt")
+
+
+def test_a_policy_trained_behind_the_guard_flies_behind_it_from_pt_and_onnx(tmp_path):
+    """The checkpoint's training task decides: the shipped policy trained without the guard and
+    asks for nothing; the same weights saved with a guarded task carry the guard into their
+    ``task_overrides``, through ``save`` and through the ONNX metadata."""
+    policy = make_controller("teacher")
+    assert policy.task_overrides == {}
+    guard = {"enabled": True, "margin": 0.2, "time_constant": 0.8}
+    policy.meta = {**policy.meta, "task": {**policy.meta["task"], "guard": guard}}
+    saved = LearnedPolicy(policy.save(tmp_path / "guarded.pt"))
+    assert saved.task_overrides == {"guard": guard}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        onnx = LearnedPolicy(saved.export_onnx(tmp_path / "guarded.onnx"))
+    assert onnx.task_overrides == {"guard": guard}
+    # The evaluation builds the controller's task with it.
+    from psto_mj.evaluate import _controller_specs, build_parser
+
+    spec = _controller_specs(build_parser(), [str(tmp_path / "guarded.pt")])[0]
+    assert json.loads(spec.task_overrides)["guard"] == guard

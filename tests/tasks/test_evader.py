@@ -129,3 +129,15 @@ def test_evader_escapes_a_wall_obstacle_corner():
         if ts.last():
             break
     assert np.linalg.norm(task.state.pos[-1, :2] - start) > 2.0 or task.outcome == "escape"
+
+
+def test_at_two_metres_a_second_the_braking_evader_stays_in_the_arena():
+    """Without the brake, the evader's wall repulsion stops it too late at 2.0 m/s and it leaves
+    the arena in most of these episodes; with the guard on its commands, in none."""
+    escapes = {}
+    for brake in (False, True):
+        env = make_env(2, 0, 2.0, seed=0, perception=False, evader={"brake": brake})
+        outcomes = [run_episode(env, make_controller("janosov"), seed=s).outcome for s in range(6)]
+        escapes[brake] = outcomes.count("escape")
+    assert escapes[False] >= 3
+    assert escapes[True] == 0

@@ -199,7 +199,6 @@ def test_bad_configuration_names_value_and_range(kwargs, message):
 
 
 def test_unknown_controller_lists_the_choices():
-    with pytest.raises(
-        ValueError, match="unknown controller 'pacman'.*angelani, apf, hover, janosov, psto.*checkpoint"
-    ):
+    names = "angelani, apf, hover, janosov, pincer, psto"
+    with pytest.raises(ValueError, match=f"unknown controller 'pacman'.*{names}.*checkpoint"):
         make_controller("pacman")

@@ -395,3 +395,37 @@ def test_a_teacher_with_contact_features_starts_as_the_narrower_teacher_and_its_
             warnings.simplefilter("ignore")
             LearnedPolicy.untrained(0, actor_cfg=wide_cfg).save(wide_init)
         TrainingRun(make_config("teacher", init_actor=str(wide_init), **tiny), None, quiet=True)
+
+
+def test_critic_warmup_trains_the_critic_alone_then_both(tmp_path):
+    """With ``critic_warmup=2`` the first two PPO updates leave every actor weight as it was and
+    move the critic; the third moves the actor too."""
+    from psto_mj.training.runner import TrainingRun
+
+    tiny = {"num_envs": 12, "workers": 0, "steps_per_env": 8, "bc_episodes": 0, "save_interval": 1}
+    tiny["task"] = {"perception": False, "episode_steps": 40}
+    run = TrainingRun(make_config("teacher", critic_warmup=2, **tiny), None, quiet=True)
+    try:
+        alg = run.runner.alg
+
+        def snapshot():
+            return (
+                [p.detach().clone() for p in alg.actor.parameters()],
+                [p.detach().clone() for p in alg.critic.parameters()],
+            )
+
+        actor0, critic0 = snapshot()
+        run.learn(2)
+        actor2, critic2 = snapshot()
+        assert all(torch.equal(a, b) for a, b in zip(actor0, actor2, strict=True))
+        assert not all(torch.equal(a, b) for a, b in zip(critic0, critic2, strict=True))
+        run.learn(1)
+        actor3, _ = snapshot()
+        assert not all(torch.equal(a, b) for a, b in zip(actor2, actor3, strict=True))
+        assert all(p.requires_grad for p in alg.actor.parameters())
+    finally:
+        run.close()
+    with pytest.raises(ValueError, match="critic_warmup"):
+        make_config("teacher", critic_warmup=-1)
+    with pytest.raises(ValueError, match="bc_kappa"):
+        make_config("teacher", bc_kappa=1.0)

@@ -1,0 +1,49 @@
+"""The warm start's demonstrations: a heuristic's own, and DAgger's (one flies, another labels)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from psto_mj.policies import make_controller
+from psto_mj.policies.rollout import run_episode
+from psto_mj.tasks import make_env
+from psto_mj.training.curriculum import Stage
+from psto_mj.training.warm_start import collect, merge
+
+STAGE = Stage(team_size=2, speed=(1.0, 1.0), obstacles=(3, 3), capture_radius=1.4)
+TASK = {"perception": False, "episode_steps": 30}
+
+
+def test_dagger_labels_the_states_the_other_controller_flies_into():
+    """Hover flies, the pincer labels: the episodes are hover's (the team never moves towards
+    the evader, so nothing is caught), every label is what the pincer does in that state."""
+    own = collect("hover", [STAGE], 2, TASK, 0, 5, 0.99, progress=False)
+    labelled = collect("hover", [STAGE], 2, TASK, 0, 5, 0.99, progress=False, labeler="pincer")
+    assert len(own) == len(labelled) == 2 * 2 * 30
+    np.testing.assert_array_equal(own.action, 0.0)
+    np.testing.assert_array_equal(labelled.critic, own.critic)  # the same states: hover's
+    np.testing.assert_array_equal(labelled.returns, own.returns)  # and the returns of hover's flight
+    assert labelled.outcomes == own.outcomes == ["timeout", "timeout"]
+    # The first label is the pincer's command in the first state of the first episode, rebuilt
+    # as the collection builds it (world seed, stage draw and episode seed from the episode's seed).
+    seed = 5 * 100_003
+    env = make_env(num_pursuers=2, seed=seed, **TASK)
+    env.task.configure_episodes(**STAGE.sample(np.random.default_rng(seed)))
+    states: list = []
+    run_episode(
+        env, make_controller("hover"), seed=seed, callback=lambda e, ts, a: states.append(ts.observation)
+    )
+    pincer = make_controller("pincer")
+    pincer.reset(env.task.config)
+    np.testing.assert_allclose(labelled.action[:2], pincer.act(states[0]), atol=1e-6)
+    assert np.abs(labelled.action).max() > 0.5  # it chases; hover does not
+
+
+def test_merged_demonstrations_keep_every_row_in_order():
+    a = collect("hover", [STAGE], 1, TASK, 0, 1, 0.99, progress=False)
+    b = collect("pincer", [STAGE], 1, TASK, 0, 2, 0.99, progress=False)
+    both = merge([a, b])
+    assert len(both) == len(a) + len(b)
+    np.testing.assert_array_equal(both.action[: len(a)], a.action)
+    np.testing.assert_array_equal(both.action[len(a) :], b.action)
+    assert both.outcomes == a.outcomes + b.outcomes
