@@ -105,11 +105,13 @@ def test_a_stale_sibling_is_not_used(shipped, tmp_path):
 
 
 def test_a_policy_trained_behind_the_guard_flies_behind_it_from_pt_and_onnx(tmp_path):
-    """The checkpoint's training task decides: the shipped policy trained without the guard and
-    asks for nothing; the same weights saved with a guarded task carry the guard into their
-    ``task_overrides``, through ``save`` and through the ONNX metadata."""
+    """The checkpoint's training task decides: the shipped PSTO policy trained without the guard
+    and asks for nothing, the shipped teacher trained behind it and asks for it; weights saved
+    with another guard carry that one into their ``task_overrides``, through ``save`` and through
+    the ONNX metadata."""
+    assert make_controller("psto").task_overrides == {}
     policy = make_controller("teacher")
-    assert policy.task_overrides == {}
+    assert policy.task_overrides == {"guard": {"enabled": True, "margin": 0.15, "time_constant": 1.0}}
     guard = {"enabled": True, "margin": 0.2, "time_constant": 0.8}
     policy.meta = {**policy.meta, "task": {**policy.meta["task"], "guard": guard}}
     saved = LearnedPolicy(policy.save(tmp_path / "guarded.pt"))
