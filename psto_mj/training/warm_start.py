@@ -5,7 +5,10 @@ towards the evader at all. Cloning a heuristic first (the actor sees only its ow
 proprioception, the heuristic's action is the label) gives PPO a policy that already chases,
 and a critic fitted to the heuristic's returns; PPO then improves on it. The actor's Beta head
 is fitted on its mean (squared error, in speed-limit units) with its concentration held near
-``kappa`` (alpha + beta), so PPO starts with room to explore.
+``kappa`` (alpha + beta), so PPO starts with room to explore. With DAgger rounds
+(``TrainConfig.bc_dagger``) the clone then flies episodes of its own, the heuristic labels every
+state it visits (``collect(..., labeler=...)``), and the clone is refitted on all of them: a clone
+of the heuristic's own episodes never sees the states its own errors lead to.
 """
 
 from __future__ import annotations
