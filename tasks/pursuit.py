@@ -226,28 +226,20 @@ class PursuitTask(composer.Task):
         self._controller.set_velocity(cmd, frame="heading", drones=slice(0, n))
         cfg = self.config
         if cfg.guard.enabled:  # on the world-frame references set_velocity has just written
-            self._controller.v_ref[:n] = guard_velocity(
-                self._controller.v_ref[:n],
-                state.pos[:n],
-                self.obstacles,
-                cfg.arena.obstacle_size / 2,
-                cfg.arena.radius,
-                self._footprint,
-                cfg.guard,
-                cfg.pursuer_max_speed,
+            self._controller.v_ref[:n] = self._guarded(
+                self._controller.v_ref[:n], state.pos[:n], cfg.pursuer_max_speed
             )
         if cfg.evader.brake:
-            evader_cmd = guard_velocity(
-                evader_cmd,
-                state.pos[n : n + 1],
-                self.obstacles,
-                cfg.arena.obstacle_size / 2,
-                cfg.arena.radius,
-                self._footprint,
-                cfg.guard,
-                cfg.evader_speed,
-            )
+            evader_cmd = self._guarded(evader_cmd, state.pos[n : n + 1], cfg.evader_speed)
         self._controller.set_velocity(evader_cmd.reshape(1, 2), frame="world", drones=slice(n, n + 1))
+
+    def _guarded(self, v: np.ndarray, pos: np.ndarray, max_speed: float) -> np.ndarray:
+        """World-frame commands ``v`` of the drones at ``pos`` behind the collision guard."""
+        cfg = self.config
+        half = cfg.arena.obstacle_size / 2
+        return guard_velocity(
+            v, pos, self.obstacles, half, cfg.arena.radius, self._footprint, cfg.guard, max_speed
+        )
 
     def before_substep(self, physics, action, random_state) -> None:
         touched = self._flight.run()
