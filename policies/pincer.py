@@ -19,7 +19,6 @@ import numpy as np
 
 from psto_mj.policies.base import PursuerView
 from psto_mj.policies.heuristics import RepulsionParams, _check_params, _Heuristic, obstacle_repulsion
-from psto_mj.tasks.config import TaskConfig
 
 STEP = 0.1
 """Time step of the predicted evader path, s."""
@@ -88,9 +87,6 @@ class PincerPursuer(_Heuristic):
 
     def __init__(self, params: PincerParams | None = None) -> None:
         self.params = params or PincerParams()
-
-    def reset(self, config: TaskConfig) -> None:
-        super().reset(config)
 
     def target(self, view: PursuerView) -> np.ndarray:
         """Where this pursuer flies: its role is its rank among the team's intercept times."""

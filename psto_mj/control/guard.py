@@ -17,13 +17,13 @@ well damped (the clearance obeys c'' + c'/tau_v + (c - margin)/(tau_v tau) = 0, 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
 from psto_mj.control.controllers import clip_speed
+from psto_mj.control.fields import box_clearance_dirs, wall_clearance
 from psto_mj.validation import check_bool, check_positive, check_real
 
 PASSES = 3
@@ -59,38 +59,28 @@ def _bound(vx, vy, nx, ny, clearance, margin, tau):
 
 @numba.njit(cache=True)
 def _guard_kernel(v, pos, centers, half, radius, footprint, margin, tau, reach, out):
-    for i in range(v.shape[0]):
+    n = v.shape[0]
+    for i in range(n):
+        x = pos[i]
+        # The surfaces once per drone (its position is fixed while its command is cut): the wall,
+        # the boxes, and the teammates as points 2 footprints wide. A zero direction (a centre
+        # exactly on a box's or a teammate's) bounds nothing.
+        mates = np.empty((n - 1, 2))
+        mates[:i], mates[i:] = pos[:i], pos[i + 1 :]
+        clear_w, away_w = wall_clearance(x, radius, footprint)
+        clear_b, away_b = box_clearance_dirs(x, centers, half, footprint)
+        clear_m, away_m = box_clearance_dirs(x, mates, 0.0, 2.0 * footprint)
+        k = 1 + len(clear_b) + len(clear_m)
+        clear, away, taus = np.empty(k), np.empty((k, 2)), np.full(k, tau)
+        clear[0], away[0] = clear_w, away_w
+        clear[1 : 1 + len(clear_b)], away[1 : 1 + len(clear_b)] = clear_b, away_b
+        clear[1 + len(clear_b) :], away[1 + len(clear_b) :] = clear_m, away_m
+        taus[1 + len(clear_b) :] = 2.0 * tau  # both teammates cut: each takes half the allowance
         vx, vy = v[i, 0], v[i, 1]
-        px, py = pos[i, 0], pos[i, 1]
         for _ in range(PASSES):
-            r = math.sqrt(px * px + py * py)
-            clear = radius - r - footprint
-            if clear < reach and r > 1e-9:
-                vx, vy = _bound(vx, vy, -px / r, -py / r, clear, margin, tau)
-            for k in range(centers.shape[0]):
-                qx = min(max(px, centers[k, 0] - half), centers[k, 0] + half)
-                qy = min(max(py, centers[k, 1] - half), centers[k, 1] + half)
-                dx, dy = px - qx, py - qy
-                d = math.sqrt(dx * dx + dy * dy)
-                if d <= 1e-9:  # the centre inside a box: push out from the box's centre
-                    dx, dy = px - centers[k, 0], py - centers[k, 1]
-                    d = math.sqrt(dx * dx + dy * dy)
-                    if d <= 1e-9:
-                        continue
-                    clear = -footprint
-                else:
-                    clear = d - footprint
-                if clear < reach:
-                    vx, vy = _bound(vx, vy, dx / d, dy / d, clear, margin, tau)
-            for j in range(pos.shape[0]):
-                if j == i:
-                    continue
-                dx, dy = px - pos[j, 0], py - pos[j, 1]
-                d = math.sqrt(dx * dx + dy * dy)
-                clear = d - 2.0 * footprint
-                if clear < reach and d > 1e-9:
-                    # Both drones cut their approach, so each takes half of the allowance.
-                    vx, vy = _bound(vx, vy, dx / d, dy / d, clear, margin, 2.0 * tau)
+            for s in range(k):
+                if clear[s] < reach:
+                    vx, vy = _bound(vx, vy, away[s, 0], away[s, 1], clear[s], margin, taus[s])
         out[i, 0], out[i, 1] = vx, vy
 
 

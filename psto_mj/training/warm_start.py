@@ -44,6 +44,10 @@ class Demonstrations:
         return len(self.action)
 
 
+ROWS = ("psto", "proprio", "critic", "intent", "action", "returns")
+"""The per-row fields of :class:`Demonstrations`."""
+
+
 class _Labelled(Controller):
     """Flies ``actor`` and keeps what ``labeler`` would have done in the same observation (DAgger)."""
 
@@ -137,17 +141,12 @@ def collect(
         parts = list(tqdm(results, total=len(jobs), desc="demos", disable=not progress))
     finally:
         _ENVS.clear()  # environments built in this process are not needed after the warm start
-    cat = {
-        k: np.concatenate([p[k] for p in parts])
-        for k in ("psto", "proprio", "critic", "intent", "action", "returns")
-    }
-    return Demonstrations(**cat, outcomes=[p["outcome"] for p in parts])
+    return merge([Demonstrations(**{k: p[k] for k in ROWS}, outcomes=[p["outcome"]]) for p in parts])
 
 
 def merge(parts: list[Demonstrations]) -> Demonstrations:
-    """One set of demonstrations from several (DAgger aggregates every round's)."""
-    names = ("psto", "proprio", "critic", "intent", "action", "returns")
-    cat = {k: np.concatenate([getattr(p, k) for p in parts]) for k in names}
+    """One set of demonstrations from several (an episode's each, or DAgger's rounds)."""
+    cat = {k: np.concatenate([getattr(p, k) for p in parts]) for k in ROWS}
     return Demonstrations(**cat, outcomes=[o for p in parts for o in p.outcomes])
 
 
