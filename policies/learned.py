@@ -33,6 +33,9 @@ from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError, libra
 CHECKPOINT_FORMAT = "psto_mj.checkpoint"
 ONNX_METADATA_KEY = "psto_mj"
 SHIPPED_POLICY = "psto_policy.pt"
+PROVENANCE = ("iteration", "stage", "samples", "wall_time", "task", "teacher")
+"""What a policy file keeps of the run that made it (a slim file keeps it too): ``teacher`` is the
+policy a student learned from (``training.checkpoints.teacher_provenance``)."""
 RUNTIMES = ("torch", "onnx")
 SHIPPED_POLICIES = {
     "psto": SHIPPED_POLICY,
@@ -282,9 +285,7 @@ class LearnedPolicy(Controller):
         self.psto = PSTOConfig(**data["psto"])
         self.max_speed = float(data["max_speed"])
         self.actor_cfg = data["actor_cfg"]
-        self.meta = {
-            k: data.get(k) for k in ("iteration", "stage", "task", "samples", "wall_time") if k in data
-        }
+        self.meta = {k: data[k] for k in PROVENANCE if k in data}
         self.task_overrides = flight_overrides(data.get("task"))
         actor = build_actor(self.actor_cfg, self.psto, self.max_speed)
         try:
@@ -355,7 +356,7 @@ class LearnedPolicy(Controller):
             "max_speed": self.max_speed,
             "actor_cfg": self.actor_cfg,
         }
-        info.update({k: v for k, v in self.meta.items() if k in ("iteration", "stage", "samples")})
+        info.update({k: v for k, v in self.meta.items() if k in PROVENANCE and k != "task"})
         info.update(self.task_overrides)
         if self.path is not None:
             info["source_sha256"] = _sha256(self.path)
@@ -456,7 +457,7 @@ class LearnedPolicy(Controller):
             "actor_state_dict": self.actor.state_dict(),
             "psto": dataclasses.asdict(self.psto),
             "max_speed": self.max_speed,
-            **{k: v for k, v in self.meta.items() if k in ("iteration", "stage", "samples", "task")},
+            **self.meta,
         }
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -85,7 +85,7 @@ def heuristics_table(rows: list[dict[str, str]], only: list[str] | None = None) 
     return "\n".join(lines)
 
 
-def policy_table(rows: list[dict[str, str]], heuristics: list[dict[str, str]]) -> str:
+def policy_table(rows: list[dict[str, str]], heuristics: list[dict[str, str]], label: str = "policy") -> str:
     best: dict[tuple[float, int], dict[str, str]] = {}
     for r in heuristics:
         if cell(r) not in best or float(r["success_rate"]) > float(best[cell(r)]["success_rate"]):
@@ -93,7 +93,7 @@ def policy_table(rows: list[dict[str, str]], heuristics: list[dict[str, str]]) -
     head = [
         "speed (m/s)",
         "obstacles",
-        "shipped policy SR % [95 % CI]",
+        f"{label} SR % [95 % CI]",
         "CT (steps)",
         "paper PSTO SR",
         "paper PSTO CT",
@@ -234,6 +234,7 @@ def main() -> None:
     )
     parser.add_argument("more", nargs="*", help="targets: further LABEL=results.csv")
     parser.add_argument("--heuristics", type=Path, help="the heuristics' results.csv (policy table)")
+    parser.add_argument("--label", default="policy", help="the policy's name in the header (policy table)")
     parser.add_argument("--controllers", help="a,b,...: these controllers, in this order (heuristics table)")
     args = parser.parse_args()
     if args.table == "targets":
@@ -256,7 +257,7 @@ def main() -> None:
     else:
         if args.heuristics is None:
             parser.error("the policy table needs --heuristics results/heuristics_2v1/results.csv")
-        print(policy_table(rows, read_rows(args.heuristics)))
+        print(policy_table(rows, read_rows(args.heuristics), args.label))
 
 
 if __name__ == "__main__":

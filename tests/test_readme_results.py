@@ -15,20 +15,33 @@ TABLE_I = ROOT / "results/table1_2v1/results.csv"
 LEARNED = "psto,separated,velocity,reactive,psto-1v1,open"
 TARGETS_2V1 = (
     "teacher 450=results/teacher_2v1/results.csv",
-    "psto=results/psto_2v1/results.csv",
-    "psto seed 1=results/psto_2v1_seed1/results.csv",
+    "ppo 325=results/psto_2v1/results.csv",
+    "ppo 325 seed 1=results/psto_2v1_seed1/results.csv",
 )
 PINCER_2V1 = ("pincer=results/pincer_2v1/results.csv",)
-TARGETS_TABLE_II = ("psto=results/table2_psto/results.csv", "teacher 450=results/table2_teacher/results.csv")
+TARGETS_TABLE_II = (
+    "ppo 325=results/table2_psto/results.csv",
+    "teacher 450=results/table2_teacher/results.csv",
+)
 TEACHER_TABLE_II = (
     "teacher=results/table2_teacher_dagger/results.csv",
     "teacher 450=results/table2_teacher/results.csv",
-    "psto=results/table2_psto/results.csv",
+    "ppo 325=results/table2_psto/results.csv",
 )
 TEACHER_2V1 = (
     "teacher=results/teacher_dagger_2v1/results.csv",
     "teacher 450=results/teacher_2v1/results.csv",
     "pincer=results/pincer_2v1/results.csv",
+)
+STUDENT_2V1 = (
+    "psto=results/student_2v1/results.csv",
+    "psto seed 2=results/student_2v1_seed2/results.csv",
+    "teacher=results/teacher_dagger_2v1/results.csv",
+    "ppo 325=results/psto_2v1/results.csv",
+)
+STUDENT_TABLE_II = (
+    "psto=results/table2_student/results.csv",
+    "teacher=results/table2_teacher_dagger/results.csv",
 )
 
 
@@ -42,7 +55,7 @@ def table(*args: str) -> str:
     "args",
     [
         ("heuristics", str(HEURISTICS)),
-        ("policy", str(POLICY), "--heuristics", str(HEURISTICS)),
+        ("policy", str(POLICY), "--heuristics", str(HEURISTICS), "--label", "ppo 325"),
         ("heuristics", str(TABLE_I), "--controllers", LEARNED),
     ],
     ids=["heuristics", "policy", "learned"],
@@ -98,8 +111,24 @@ def test_readme_cause_study_is_the_committed_attribution():
 
 @pytest.mark.parametrize(
     ("runs", "cells"),
-    [(TARGETS_2V1, 20), (PINCER_2V1, 20), (TEACHER_2V1, 20), (TARGETS_TABLE_II, 9), (TEACHER_TABLE_II, 9)],
-    ids=["2v1", "pincer-2v1", "teacher-2v1", "table-ii", "teacher-table-ii"],
+    [
+        (TARGETS_2V1, 20),
+        (PINCER_2V1, 20),
+        (TEACHER_2V1, 20),
+        (STUDENT_2V1, 20),
+        (TARGETS_TABLE_II, 9),
+        (TEACHER_TABLE_II, 9),
+        (STUDENT_TABLE_II, 9),
+    ],
+    ids=[
+        "2v1",
+        "pincer-2v1",
+        "teacher-2v1",
+        "student-2v1",
+        "table-ii",
+        "teacher-table-ii",
+        "student-table-ii",
+    ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):
     text = table("targets", *(f"{label}={ROOT / path}" for label, path in (r.split("=") for r in runs)))

@@ -220,6 +220,8 @@ class TrainingRun:
         )
         log_dir = str(out) if (out is not None and rank == 0) else None
         self.teacher_info = None if teacher is None else teacher_provenance(cfg.teacher_checkpoint, teacher)
+        if teacher is None:
+            self.teacher_info = (resume or {}).get("teacher") or self._demonstrator()
         runner_class = PursuitDistillationRunner if teacher is not None else PursuitRunner
         teacher_actor = None if teacher is None else teacher["actor_cfg"]
         rsl_cfg = cfg.rsl_rl_cfg(self.task.pursuer_max_speed, teacher_actor)
@@ -266,6 +268,14 @@ class TrainingRun:
                     )
             elif teacher is None and cfg.bc_episodes > 0 and cfg.bc_controller:
                 self.warm_start()
+
+    def _demonstrator(self) -> dict[str, Any] | None:
+        """A warm start that clones a policy file makes that policy the run's teacher."""
+        cfg = self.cfg
+        demo = Path(cfg.bc_controller)
+        if cfg.bc_episodes > 0 and demo.suffix == ".pt" and demo.is_file():
+            return teacher_provenance(demo, read_teacher(demo))
+        return None
 
     @property
     def iteration(self) -> int:

@@ -300,11 +300,12 @@ def test_the_1v1_ablation_flies_the_shipped_policy_alone_in_the_same_layouts(tmp
     assert record["controller"] == "psto-1v1" and record["team_size"] == 2
     run = json.loads((out / "run.json").read_text())
     assert run["controllers"][0]["paper"] == "1-vs-1"
-    assert run["controllers"][0]["task_overrides"] == {"num_pursuers": 1}
+    shipped = make_controller("psto")  # it trained behind the collision guard and flies behind it
+    assert run["controllers"][0]["task_overrides"] == {"num_pursuers": 1, **shipped.task_overrides}
 
     steps = int(SHORT[SHORT.index("--episode-steps") + 1])
-    env = make_env(1, 3, 1.0, seed=0, episode_steps=steps, capture_radius=2.5)
-    by_hand = run_episode(env, make_controller("psto"), seed=episode_seed(Condition(1.0, 3, 2), 0))
+    env = make_env(1, 3, 1.0, seed=0, episode_steps=steps, capture_radius=2.5, **shipped.task_overrides)
+    by_hand = run_episode(env, shipped, seed=episode_seed(Condition(1.0, 3, 2), 0))
     assert env.task.config.num_pursuers == 1
     assert (by_hand.outcome, by_hand.steps) == (record["outcome"], record["steps"])
     assert round(by_hand.episode_return, 4) == record["episode_return"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,7 +22,11 @@ def shipped() -> LearnedPolicy:
 
 def test_shipped_policy_is_small_and_records_its_provenance(shipped):
     assert shipped_policy_path().stat().st_size < 2_000_000
-    assert shipped.meta["iteration"] == 325 and shipped.meta["samples"] == 998_400
+    # The DAgger clone of the shipped teacher: one PPO iteration (the critic's warm-up) after the clone.
+    assert shipped.meta["iteration"] == 1 and shipped.meta["samples"] == 3072
+    assert shipped.meta["teacher"]["path"] == "checkpoints/teacher_dagger/model_25.pt"
+    assert shipped.meta["teacher"]["actor_cfg"]["kind"] == "teacher"
+    assert shipped.task_overrides["guard"]["enabled"]  # it trained behind the collision guard
     assert shipped.psto.rows == 6 and shipped.psto.cols == 120 and shipped.max_speed == pytest.approx(0.8)
 
 
@@ -47,7 +52,7 @@ def test_shipped_policy_onnx_export_matches_torch(shipped, tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         onnx = LearnedPolicy(shipped.export_onnx(tmp_path / "psto.onnx"))
-    assert onnx.meta["iteration"] == 325
+    assert onnx.meta["iteration"] == 1 and onnx.meta["teacher"] == shipped.meta["teacher"]
     rng = np.random.default_rng(0)
     psto = rng.uniform(0, 10, (8, 2, 6, 120)).astype(np.float32)
     psto[:, 1] = rng.uniform(0, 2, (8, 6, 120))
@@ -105,13 +110,16 @@ def test_a_stale_sibling_is_not_used(shipped, tmp_path):
 
 
 def test_a_policy_trained_behind_the_guard_flies_behind_it_from_pt_and_onnx(tmp_path):
-    """The checkpoint's training task decides: the shipped PSTO policy trained without the guard
-    and asks for nothing, the shipped teacher trained behind it and asks for it; weights saved
-    with another guard carry that one into their ``task_overrides``, through ``save`` and through
-    the ONNX metadata."""
-    assert make_controller("psto").task_overrides == {}
+    """The checkpoint's training task decides: the PPO policy shipped before 0.3.0 trained without
+    the guard and asks for nothing, the shipped student and teacher trained behind it and ask for
+    it; weights saved with another guard carry that one into their ``task_overrides``, through
+    ``save`` and through the ONNX metadata."""
+    root = Path(__file__).resolve().parents[2]
+    assert LearnedPolicy(root / "checkpoints/value_noclip/model_325.pt").task_overrides == {}
+    default_guard = {"guard": {"enabled": True, "margin": 0.15, "time_constant": 1.0}}
+    assert make_controller("psto").task_overrides == default_guard
     policy = make_controller("teacher")
-    assert policy.task_overrides == {"guard": {"enabled": True, "margin": 0.15, "time_constant": 1.0}}
+    assert policy.task_overrides == default_guard
     guard = {"enabled": True, "margin": 0.2, "time_constant": 0.8}
     policy.meta = {**policy.meta, "task": {**policy.meta["task"], "guard": guard}}
     saved = LearnedPolicy(policy.save(tmp_path / "guarded.pt"))

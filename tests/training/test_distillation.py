@@ -108,3 +108,40 @@ def test_a_student_starts_from_its_init_actor_and_acts_on_its_mean(tmp_path):
     # An init actor of another architecture (here the teacher itself) is refused by name.
     with pytest.raises(PolicyLoadError, match="architecture"):
         TrainingRun(make_config("student", init_actor=str(teacher_path), **base), None, quiet=True)
+
+
+def test_an_offline_dagger_clone_of_a_teacher_file_learns_it_and_records_it_as_its_teacher(tmp_path):
+    """The warm start with a policy file as demonstrator (``bc_controller``) and DAgger rounds is
+    a distillation too: the PSTO actor's error against that teacher falls on held-out states,
+    and the checkpoint and the slim policy name the teacher they learned from."""
+    teacher_path = random_teacher(tmp_path / "teacher.pt")
+    teacher = LearnedPolicy(teacher_path)
+    stage = {"team_size": 2, "speed": (1.0, 1.0), "obstacles": (3, 3), "capture_radius": 1.4}
+    cfg = make_config(
+        "default",
+        bc_controller=str(teacher_path),
+        bc_episodes=3,
+        bc_dagger=1,
+        bc_epochs=25,
+        critic_warmup=1,
+        iterations=1,
+        num_envs=12,
+        workers=0,
+        steps_per_env=8,
+        mini_batches=2,
+        stages=(stage,),
+        task={"episode_steps": 40, "randomization": {"enabled": True}},
+    )
+    out = tmp_path / "clone"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        before = held_out_error(LearnedPolicy.untrained(cfg.seed), teacher)
+    train(cfg, out, quiet=True)
+    after = held_out_error(LearnedPolicy(out / "latest.pt"), teacher)
+    assert after < 0.5 * before, (before, after)
+    ckpt, _ = load_checkpoint(out)
+    assert ckpt["teacher"]["path"] == str(teacher_path)
+    assert ckpt["teacher"]["actor_cfg"]["kind"] == "teacher"
+    slim = LearnedPolicy(LearnedPolicy(out / "latest.pt").save(tmp_path / "slim.pt"))
+    assert slim.meta["teacher"]["path"] == str(teacher_path)
+    assert slim.meta["wall_time"] == ckpt["wall_time"] > 0
