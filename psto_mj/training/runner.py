@@ -219,8 +219,9 @@ class TrainingRun:
             bootstrap_time_limit=cfg.bootstrap_time_limit,
         )
         log_dir = str(out) if (out is not None and rank == 0) else None
-        self.teacher_info = None if teacher is None else teacher_provenance(cfg.teacher_checkpoint, teacher)
-        if teacher is None:
+        if teacher is not None:
+            self.teacher_info = teacher_provenance(cfg.teacher_checkpoint, teacher)
+        else:  # a resumed run keeps the teacher it recorded; a new one may clone a policy file
             self.teacher_info = (resume or {}).get("teacher") or self._demonstrator()
         runner_class = PursuitDistillationRunner if teacher is not None else PursuitRunner
         teacher_actor = None if teacher is None else teacher["actor_cfg"]

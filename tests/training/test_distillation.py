@@ -41,9 +41,24 @@ def held_out_error(student: LearnedPolicy, teacher: LearnedPolicy) -> float:
     return float(np.mean(errors))
 
 
+def learns_and_names_its_teacher(cfg, out, teacher_path) -> dict:
+    """Train ``cfg`` into ``out``: the actor's held-out error against the teacher falls to under
+    half an untrained actor's, and the checkpoint names the teacher. Returns the checkpoint."""
+    teacher = LearnedPolicy(teacher_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        before = held_out_error(LearnedPolicy.untrained(cfg.seed), teacher)
+    train(cfg, out, quiet=True)
+    after = held_out_error(LearnedPolicy(out / "latest.pt"), teacher)
+    assert after < 0.5 * before, (before, after)
+    ckpt, _ = load_checkpoint(out)
+    assert ckpt["teacher"]["path"] == str(teacher_path)
+    assert ckpt["teacher"]["actor_cfg"]["kind"] == "teacher"
+    return ckpt
+
+
 def test_distillation_reduces_the_student_teacher_error_on_held_out_states_and_resumes(tmp_path):
     teacher_path = random_teacher(tmp_path / "teacher.pt")
-    teacher = LearnedPolicy(teacher_path)
     cfg = make_config(
         "student",
         teacher_checkpoint=str(teacher_path),
@@ -55,16 +70,7 @@ def test_distillation_reduces_the_student_teacher_error_on_held_out_states_and_r
         task={"episode_steps": 40, "randomization": {"enabled": True}},
     )
     out = tmp_path / "student"
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        before = held_out_error(LearnedPolicy.untrained(cfg.seed), teacher)
-    train(cfg, out, quiet=True)
-    after = held_out_error(LearnedPolicy(out / "latest.pt"), teacher)
-    assert after < 0.5 * before, (before, after)
-
-    ckpt, _ = load_checkpoint(out)
-    assert ckpt["teacher"]["path"] == str(teacher_path)
-    assert ckpt["teacher"]["actor_cfg"]["kind"] == "teacher"
+    ckpt = learns_and_names_its_teacher(cfg, out, teacher_path)
     assert "student_state_dict" in ckpt and ckpt["iteration"] == 6
     # Resume for two more iterations: the teacher comes back from the checkpoint itself.
     resumed_cfg = resume_config(ckpt, iterations=8)
@@ -115,7 +121,6 @@ def test_an_offline_dagger_clone_of_a_teacher_file_learns_it_and_records_it_as_i
     a distillation too: the PSTO actor's error against that teacher falls on held-out states,
     and the checkpoint and the slim policy name the teacher they learned from."""
     teacher_path = random_teacher(tmp_path / "teacher.pt")
-    teacher = LearnedPolicy(teacher_path)
     stage = {"team_size": 2, "speed": (1.0, 1.0), "obstacles": (3, 3), "capture_radius": 1.4}
     cfg = make_config(
         "default",
@@ -133,15 +138,7 @@ def test_an_offline_dagger_clone_of_a_teacher_file_learns_it_and_records_it_as_i
         task={"episode_steps": 40, "randomization": {"enabled": True}},
     )
     out = tmp_path / "clone"
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        before = held_out_error(LearnedPolicy.untrained(cfg.seed), teacher)
-    train(cfg, out, quiet=True)
-    after = held_out_error(LearnedPolicy(out / "latest.pt"), teacher)
-    assert after < 0.5 * before, (before, after)
-    ckpt, _ = load_checkpoint(out)
-    assert ckpt["teacher"]["path"] == str(teacher_path)
-    assert ckpt["teacher"]["actor_cfg"]["kind"] == "teacher"
+    ckpt = learns_and_names_its_teacher(cfg, out, teacher_path)
     slim = LearnedPolicy(LearnedPolicy(out / "latest.pt").save(tmp_path / "slim.pt"))
     assert slim.meta["teacher"]["path"] == str(teacher_path)
     assert slim.meta["wall_time"] == ckpt["wall_time"] > 0
