@@ -1,7 +1,8 @@
 """Tune heuristics' parameters at one speed, as the paper's baselines were ("optimized at 0.8 m/s").
 
 ``python -m psto_mj.evaluation.tune apf,angelani,janosov [--speed 0.8] [--obstacles 0,3,6,9]
-[--episodes 40] [--trials 12] [--seed 1] [--search-seed 0] [--workers N] [--out FILE.json]``
+[--episodes 40] [--trials 12] [--seed 1] [--search-seed 0] [--workers N] [--override KEY=VALUE]
+--out FILE.json``
 
 Random search. Trial 0 of each heuristic is its defaults; every other trial draws each parameter
 of :data:`SPACE` log-uniformly within [x/2, 2x] of its default x (Janosov's friction sign both
@@ -28,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from psto_mj.cli import fail
+from psto_mj.cli import fail, parse_assignments
 from psto_mj.evaluation.grid import Condition, ControllerSpec, Metrics, run_grid, summarize
 from psto_mj.policies.heuristics import PARAMS, TUNED_FORMAT, flat_params, params_from_flat
 
@@ -46,6 +47,7 @@ SPACE: dict[str, tuple[str, ...]] = {
         "repulsion.rho0",
         "repulsion.rho_unit",
     ),
+    "pincer": ("horizon", "reach", "wall_offset", "min_speed", "spacing", "spacing_gain", "repulsion_gain"),
 }
 """The parameters each heuristic's search varies (the rest keep their defaults)."""
 
@@ -105,15 +107,19 @@ def tune(
     search_seed: int,
     workers: int,
     progress: bool = False,
+    overrides: dict | None = None,
 ) -> dict[str, list[Trial]]:
-    """Every heuristic's trials, best first, from one grid run over all of them."""
+    """Every heuristic's trials, best first, from one grid run over all of them (in worlds with
+    the TaskConfig ``overrides``, e.g. those a policy is cloned in)."""
     rng = np.random.default_rng(search_seed)
     drawn = [(name, k, values) for name in names for k, values in enumerate(draw_trials(name, trials, rng))]
     specs = [
         ControllerSpec(f"{name}#{k}", f"{name}@{json.dumps(values, sort_keys=True)}")
         for name, k, values in drawn
     ]
-    records = run_grid(specs, conditions, episodes, base_seed=seed, workers=workers, progress=progress)
+    records = run_grid(
+        specs, conditions, episodes, base_seed=seed, workers=workers, overrides=overrides, progress=progress
+    )
     scores = score(specs, conditions, summarize(specs, conditions, records))
     out: dict[str, list[Trial]] = {name: [] for name in names}
     for (name, k, values), (sr, ct) in zip(drawn, scores, strict=True):
@@ -170,6 +176,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--out", type=Path, required=True, help="parameter file to write (JSON; .csv beside it)"
     )
+    parser.add_argument(
+        "--override",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="TaskConfig field of the trials' worlds, as in python -m psto_mj.evaluate (repeatable)",
+    )
     args = parser.parse_args(argv)
 
     from psto_mj.tasks import make_config
@@ -185,15 +198,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         if value < lo:
             fail(parser, f"{flag} must be >= {lo}, got {value}")
     try:
+        overrides = parse_assignments(args.override, "--override")
+    except ValueError as e:
+        fail(parser, f"{e} (e.g. perception=false)")
+    try:
         counts = [int(x) for x in args.obstacles.split(",")]
         conditions = [Condition(args.speed, n, args.team_size) for n in counts]
         for c in conditions:
-            make_config(c.team_size, c.obstacles, c.speed)
+            make_config(c.team_size, c.obstacles, c.speed, **overrides)
     except ValueError as e:
-        fail(parser, f"--speed / --obstacles / --team-size: {e}")
+        fail(parser, f"--speed / --obstacles / --team-size / --override: {e}")
     workers = args.workers or len(os.sched_getaffinity(0))
     t0 = time.perf_counter()
-    results = tune(names, conditions, args.episodes, args.trials, args.seed, args.search_seed, workers, True)
+    results = tune(
+        names, conditions, args.episodes, args.trials, args.seed, args.search_seed, workers, True, overrides
+    )
     meta = {
         "command": "python -m psto_mj.evaluation.tune " + " ".join(sys.argv[1:] if argv is None else argv),
         "speed": args.speed,
@@ -203,6 +222,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "trials": args.trials,
         "seed": args.seed,
         "search_seed": args.search_seed,
+        "overrides": overrides,
         "wall_s": round(time.perf_counter() - t0, 1),
     }
     write(args.out, results, meta)

@@ -91,3 +91,19 @@ def test_bad_flags_are_usage_errors(tmp_path):
         with pytest.raises(SystemExit) as e:
             main(argv)
         assert e.value.code == 2
+
+
+def test_overrides_set_the_trials_worlds_and_are_recorded(tmp_path):
+    out = tmp_path / "short.json"
+    argv = ["pincer", "--trials", "2", "--episodes", "2", "--obstacles", "0", "--workers", "1"]
+    # Half a second per episode: no team starting metres away can catch the evader in it.
+    overrides = ["--override", "episode_steps=5", "--override", "perception=false"]
+    assert main([*argv, *overrides, "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["overrides"] == {"episode_steps": 5, "perception": False}
+    rows = out.with_suffix(".csv").read_text().splitlines()[1:]
+    assert len(rows) == 2 and all(float(r.split(",")[2]) == 0.0 for r in rows)
+    for bad in (["--override", "no_such_field=1"], ["--override", "perception"]):
+        with pytest.raises(SystemExit) as e:
+            main(["pincer", *bad, "--out", str(out)])
+        assert e.value.code == 2
