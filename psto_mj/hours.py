@@ -133,10 +133,14 @@ def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
         ax.set_ylim(0, 102)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("capture rate on the selection set (%)")
-    axes[0][-1].legend(loc="lower right", fontsize=8)
+    # Below the panels, not inside one: any corner of a panel hides some lineage's points.
+    handles, labels = axes[0][0].get_legend_handles_labels()
     fig.tight_layout()
+    legend = fig.legend(
+        handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=min(3, len(labels)), fontsize=8
+    )
     path = out / "hours.png"
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_extra_artists=(legend,), bbox_inches="tight")
     plt.close(fig)
     return path
 

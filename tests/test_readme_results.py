@@ -39,6 +39,11 @@ STUDENT_2V1 = (
     "teacher=results/teacher_dagger_2v1/results.csv",
     "ppo 325=results/psto_2v1/results.csv",
 )
+TUNED_TEACHER_2V1 = (
+    "teacher=results/teacher_tuned_2v1/results.csv",
+    "teacher 25=results/teacher_dagger_2v1/results.csv",
+    "psto=results/student_2v1/results.csv",
+)
 STUDENT_TABLE_II = (
     "psto=results/table2_student/results.csv",
     "teacher=results/table2_teacher_dagger/results.csv",
@@ -119,6 +124,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         (TARGETS_TABLE_II, 9),
         (TEACHER_TABLE_II, 9),
         (STUDENT_TABLE_II, 9),
+        (TUNED_TEACHER_2V1, 20),
     ],
     ids=[
         "2v1",
@@ -128,6 +134,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         "table-ii",
         "teacher-table-ii",
         "student-table-ii",
+        "tuned-teacher-2v1",
     ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):
