@@ -20,6 +20,12 @@ def fail(parser: argparse.ArgumentParser, message: str) -> NoReturn:
     parser.error(message)
 
 
+def add_override_flag(parser: Any, help: str) -> None:
+    """The repeatable ``--override KEY=VALUE`` flag (TaskConfig fields), read by
+    :func:`parse_assignments`; ``parser`` may be an argument group."""
+    parser.add_argument("--override", action="append", default=[], metavar="KEY=VALUE", help=help)
+
+
 def parse_value(text: str) -> Any:
     """A flag value as JSON (numbers, booleans, lists, objects), else the bare string."""
     try:

@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from psto_mj.cli import fail, flag_error, parse_assignments
+from psto_mj.cli import add_override_flag, fail, flag_error, parse_assignments
 from psto_mj.evaluation.cluster import require_ray
 from psto_mj.evaluation.grid import (
     Condition,
@@ -178,12 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
     adv.add_argument(
         "--episode-steps", type=int, metavar="N", help="time limit in policy steps (default: 300 = 30 s)"
     )
-    adv.add_argument(
-        "--override",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="TaskConfig field, dotted, value as JSON or a bare string, e.g. lidar.noise=false (repeatable)",
+    add_override_flag(
+        adv, "TaskConfig field, dotted, value as JSON or a bare string, e.g. lidar.noise=false (repeatable)"
     )
     adv.add_argument("--no-episodes", action="store_true", help="do not write episodes.jsonl and run.json")
     adv.add_argument(

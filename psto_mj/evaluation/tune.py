@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from psto_mj.cli import fail, parse_assignments
+from psto_mj.cli import add_override_flag, fail, parse_assignments
 from psto_mj.evaluation.grid import Condition, ControllerSpec, Metrics, run_grid, summarize
 from psto_mj.policies.heuristics import PARAMS, TUNED_FORMAT, flat_params, params_from_flat
 
@@ -176,12 +176,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--out", type=Path, required=True, help="parameter file to write (JSON; .csv beside it)"
     )
-    parser.add_argument(
-        "--override",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="TaskConfig field of the trials' worlds, as in python -m psto_mj.evaluate (repeatable)",
+    add_override_flag(
+        parser, "TaskConfig field of the trials' worlds, as in python -m psto_mj.evaluate (repeatable)"
     )
     args = parser.parse_args(argv)
 
