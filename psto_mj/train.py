@@ -97,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         metavar="PATH",
         help="start a new run's actor (a student's weights) from this policy file, e.g. "
-        "psto_mj/data/psto_policy.pt (replaces the warm start)",
+        "psto_mj/data/psto_policy.pt (replaces the warm start; with --set bc_dagger=N its DAgger "
+        "rounds start from this actor)",
     )
     parser.add_argument("--workers", type=int, default=None, help="simulation processes (0: in-process)")
     parser.add_argument(

@@ -47,7 +47,8 @@ class TrainConfig:
     init_actor: str = ""
     """A new run's actor (a distillation run's student) starts from this policy file's weights
     (a checkpoint or slim policy of the same architecture), e.g. the shipped policy; "" for none.
-    It replaces the warm start."""
+    It replaces the warm start's demonstrations and first fit: with ``bc_dagger`` rounds they
+    start from this actor (it flies, ``bc_controller`` labels), without them there is no warm start."""
     gradient_length: int = 16
     """Distillation: rollout steps whose behaviour losses are summed per gradient step."""
     num_envs: int = 48

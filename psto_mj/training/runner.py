@@ -259,6 +259,7 @@ class TrainingRun:
         else:
             if teacher is not None:
                 load_into(self.runner.alg, teacher)  # an actor's weights: rsl-rl loads them as the teacher
+            warm = teacher is None and cfg.bc_episodes > 0 and bool(cfg.bc_controller)
             if init is not None:
                 took_critic = load_actor_weights(self.runner.alg, init)
                 if not quiet:
@@ -267,7 +268,9 @@ class TrainingRun:
                         f"{'from it too' if took_critic else 'untrained'}",
                         file=sys.stderr,
                     )
-            elif teacher is None and cfg.bc_episodes > 0 and cfg.bc_controller:
+                if warm and cfg.bc_dagger > 0:  # the init actor is the clone the rounds start from
+                    self.warm_start(demonstrate=False)
+            elif warm:
                 self.warm_start()
 
     def _demonstrator(self) -> dict[str, Any] | None:
@@ -283,8 +286,12 @@ class TrainingRun:
         """PPO iterations completed (the index of the next one)."""
         return self.runner.completed
 
-    def warm_start(self) -> None:
-        """Clone ``bc_controller`` into the actor (and fit the critic) before the first PPO iteration."""
+    def warm_start(self, demonstrate: bool = True) -> None:
+        """Clone ``bc_controller`` into the actor (and fit the critic) before the first PPO iteration.
+
+        ``demonstrate=False`` (an actor started with ``init_actor``): no demonstrator episodes and
+        no first fit; the ``bc_dagger`` rounds start from the actor as it is.
+        """
         from psto_mj.training.warm_start import collect
 
         cfg = self.cfg
@@ -295,25 +302,26 @@ class TrainingRun:
         # seeds do not depend on where they run).
         workers = cfg.workers if cfg.backend == "local" else min(cfg.workers, os.cpu_count() or 1)
         task = cfg.task if cfg.bc_task is None else cfg.bc_task
-        show = not self.quiet
-        demos = collect(cfg.bc_controller, stages, cfg.bc_episodes, task, workers, cfg.seed, cfg.gamma, show)
-        capture_rate = demos.outcomes.count("capture") / len(demos.outcomes)
-        stats = self._clone(demos)
+        demos, stats = None, {}
+        if demonstrate:
+            show, seed = not self.quiet, cfg.seed
+            demos = collect(cfg.bc_controller, stages, cfg.bc_episodes, task, workers, seed, cfg.gamma, show)
+            stats = self._clone(demos)
+            stats["capture_rate"] = demos.outcomes.count("capture") / len(demos.outcomes)
         demos, rounds = self._dagger(demos, stages, task, workers)
         self.wall += time.time() - t0
-        stats.update(
-            samples=len(demos),
-            seconds=round(time.time() - t0, 1),
-            controller=cfg.bc_controller,
-            capture_rate=capture_rate,
-        )
+        if not demonstrate:  # the last round's fit is the clone's
+            stats = {k: v for k, v in rounds[-1].items() if k not in ("round", "capture_rate")}
+            stats["init_actor"] = cfg.init_actor
+        stats.update(samples=len(demos), seconds=round(time.time() - t0, 1), controller=cfg.bc_controller)
         if rounds:
             stats["dagger"] = rounds
         if self.out is not None and self.rank == 0:
             (self.out / "warm_start.json").write_text(json.dumps(stats, indent=2))
 
     def _dagger(self, demos: Any, stages: list, task: dict, workers: int) -> tuple[Any, list[dict]]:
-        """``bc_dagger`` rounds: fly the clone, label with ``bc_controller``, refit on everything."""
+        """``bc_dagger`` rounds: fly the clone, label with ``bc_controller``, refit on everything
+        (``demos`` None: on the rounds' rows alone)."""
         from psto_mj.training.warm_start import collect, merge
 
         cfg, rounds = self.cfg, []
@@ -332,7 +340,7 @@ class TrainingRun:
                     not self.quiet,
                     labeler=cfg.bc_controller,
                 )
-                demos = merge([demos, flown])
+                demos = flown if demos is None else merge([demos, flown])
                 fit = self._clone(demos)
                 rate = flown.outcomes.count("capture") / len(flown.outcomes)
                 rounds.append({"round": r + 1, "capture_rate": rate, "samples": len(demos), **fit})

@@ -179,7 +179,7 @@ def clone(
     for epoch in tqdm(range(epochs), desc="clone", disable=not progress):
         perm = torch.randperm(n, generator=gen)
         totals = np.zeros(3)
-        for start in range(0, n - batch + 1, batch):
+        for start in range(0, max(n - batch, 0) + 1, batch):  # fewer rows than a batch: one batch
             idx = perm[start : start + batch]
             obs = TensorDict(
                 {

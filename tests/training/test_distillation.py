@@ -43,11 +43,13 @@ def held_out_error(student: LearnedPolicy, teacher: LearnedPolicy) -> float:
 
 def learns_and_names_its_teacher(cfg, out, teacher_path) -> dict:
     """Train ``cfg`` into ``out``: the actor's held-out error against the teacher falls to under
-    half an untrained actor's, and the checkpoint names the teacher. Returns the checkpoint."""
+    half its starting actor's (``cfg.init_actor``, else an untrained one), and the checkpoint
+    names the teacher. Returns the checkpoint."""
     teacher = LearnedPolicy(teacher_path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        before = held_out_error(LearnedPolicy.untrained(cfg.seed), teacher)
+        start = LearnedPolicy(cfg.init_actor) if cfg.init_actor else LearnedPolicy.untrained(cfg.seed)
+        before = held_out_error(start, teacher)
     train(cfg, out, quiet=True)
     after = held_out_error(LearnedPolicy(out / "latest.pt"), teacher)
     assert after < 0.5 * before, (before, after)
@@ -116,13 +118,10 @@ def test_a_student_starts_from_its_init_actor_and_acts_on_its_mean(tmp_path):
         TrainingRun(make_config("student", init_actor=str(teacher_path), **base), None, quiet=True)
 
 
-def test_an_offline_dagger_clone_of_a_teacher_file_learns_it_and_records_it_as_its_teacher(tmp_path):
-    """The warm start with a policy file as demonstrator (``bc_controller``) and DAgger rounds is
-    a distillation too: the PSTO actor's error against that teacher falls on held-out states,
-    and the checkpoint and the slim policy name the teacher they learned from."""
-    teacher_path = random_teacher(tmp_path / "teacher.pt")
+def offline_dagger_config(teacher_path, **fields):
+    """A tiny warm start with ``teacher_path`` as demonstrator, one DAgger round, one PPO iteration."""
     stage = {"team_size": 2, "speed": (1.0, 1.0), "obstacles": (3, 3), "capture_radius": 1.4}
-    cfg = make_config(
+    return make_config(
         "default",
         bc_controller=str(teacher_path),
         bc_episodes=3,
@@ -136,9 +135,38 @@ def test_an_offline_dagger_clone_of_a_teacher_file_learns_it_and_records_it_as_i
         mini_batches=2,
         stages=(stage,),
         task={"episode_steps": 40, "randomization": {"enabled": True}},
+        **fields,
     )
+
+
+def test_an_offline_dagger_clone_of_a_teacher_file_learns_it_and_records_it_as_its_teacher(tmp_path):
+    """The warm start with a policy file as demonstrator (``bc_controller``) and DAgger rounds is
+    a distillation too: the PSTO actor's error against that teacher falls on held-out states,
+    and the checkpoint and the slim policy name the teacher they learned from."""
+    teacher_path = random_teacher(tmp_path / "teacher.pt")
+    cfg = offline_dagger_config(teacher_path)
     out = tmp_path / "clone"
     ckpt = learns_and_names_its_teacher(cfg, out, teacher_path)
     slim = LearnedPolicy(LearnedPolicy(out / "latest.pt").save(tmp_path / "slim.pt"))
     assert slim.meta["teacher"]["path"] == str(teacher_path)
     assert slim.meta["wall_time"] == ckpt["wall_time"] > 0
+
+
+def test_dagger_rounds_from_an_init_actor_learn_the_teacher_from_the_actors_own_flights(tmp_path):
+    """``init_actor`` with DAgger rounds: no demonstrator episodes and no first fit; the init
+    actor flies, the teacher labels, and the refit on those rows alone halves its held-out error."""
+    import json
+
+    teacher_path = random_teacher(tmp_path / "teacher.pt")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        init_path = LearnedPolicy.untrained(3).save(tmp_path / "init.pt")
+    out = tmp_path / "rounds"
+    cfg = offline_dagger_config(teacher_path, init_actor=str(init_path))
+    learns_and_names_its_teacher(cfg, out, teacher_path)
+    stats = json.loads((out / "warm_start.json").read_text())
+    assert "capture_rate" not in stats  # the demonstrator never flew
+    assert stats["init_actor"] == str(init_path)
+    (only,) = stats["dagger"]
+    assert stats["samples"] == only["samples"] > 0  # every row is from the init actor's round
+    assert stats["action_mse"] == only["action_mse"]
