@@ -44,6 +44,11 @@ TUNED_TEACHER_2V1 = (
     "teacher 25=results/teacher_dagger_2v1/results.csv",
     "psto=results/student_2v1/results.csv",
 )
+TUNED_TEACHER_TABLE_II = (
+    "teacher=results/table2_teacher_tuned/results.csv",
+    "teacher 25=results/table2_teacher_dagger/results.csv",
+    "psto=results/table2_student/results.csv",
+)
 STUDENT_TABLE_II = (
     "psto=results/table2_student/results.csv",
     "teacher=results/table2_teacher_dagger/results.csv",
@@ -125,6 +130,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         (TEACHER_TABLE_II, 9),
         (STUDENT_TABLE_II, 9),
         (TUNED_TEACHER_2V1, 20),
+        (TUNED_TEACHER_TABLE_II, 9),
     ],
     ids=[
         "2v1",
@@ -135,6 +141,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         "teacher-table-ii",
         "student-table-ii",
         "tuned-teacher-2v1",
+        "tuned-teacher-table-ii",
     ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):
