@@ -304,8 +304,9 @@ class TrainingRun:
         task = cfg.task if cfg.bc_task is None else cfg.bc_task
         demos, stats = None, {}
         if demonstrate:
-            show, seed = not self.quiet, cfg.seed
-            demos = collect(cfg.bc_controller, stages, cfg.bc_episodes, task, workers, seed, cfg.gamma, show)
+            demos = collect(
+                cfg.bc_controller, stages, cfg.bc_episodes, task, workers, cfg.seed, cfg.gamma, not self.quiet
+            )
             stats = self._clone(demos)
             stats["capture_rate"] = demos.outcomes.count("capture") / len(demos.outcomes)
         demos, rounds = self._dagger(demos, stages, task, workers)
