@@ -25,7 +25,7 @@ from psto_mj.policies.base import Controller, PursuerView, pursuer_views, world_
 from psto_mj.tasks.config import TaskConfig
 from psto_mj.validation import check_choice, check_positive, check_real
 
-_MAY_BE_ZERO = ("c_v", "c_f", "c_inter", "spacing_offset", "wall_start", "body_radius")
+_MAY_BE_ZERO = ("c_v", "c_f", "c_inter", "spacing_offset", "wall_start", "body_radius", "circulation")
 """Weights and offsets that may be 0 (the term or offset switched off)."""
 
 

@@ -33,9 +33,10 @@ from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError, libra
 CHECKPOINT_FORMAT = "psto_mj.checkpoint"
 ONNX_METADATA_KEY = "psto_mj"
 SHIPPED_POLICY = "psto_policy.pt"
-PROVENANCE = ("iteration", "stage", "samples", "wall_time", "task", "teacher")
+PROVENANCE = ("iteration", "stage", "samples", "wall_time", "task", "teacher", "demonstrator")
 """What a policy file keeps of the run that made it (a slim file keeps it too): ``teacher`` is the
-policy a student learned from (``training.checkpoints.teacher_provenance``)."""
+policy a student learned from (``training.checkpoints.teacher_provenance``), ``demonstrator`` the
+warm start's (:func:`demonstrator_provenance`)."""
 RUNTIMES = ("torch", "onnx")
 SHIPPED_POLICIES = {
     "psto": SHIPPED_POLICY,
@@ -182,6 +183,22 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     tmp.replace(path)
 
 
+def demonstrator_provenance(train: dict[str, Any] | None) -> dict[str, Any] | None:
+    """What a training run's warm start cloned, from its recorded ``train_config``: the
+    demonstrator (a heuristic spec or a policy file), its DAgger rounds and the actor they started
+    from; None when the run cloned nothing (no warm start, or ``init_actor`` without rounds)."""
+    if not train or train.get("bc_episodes", 0) <= 0 or not train.get("bc_controller"):
+        return None
+    init = train.get("init_actor", "")
+    if init and train.get("bc_dagger", 0) <= 0:
+        return None  # an init actor replaces the warm start unless rounds start from it
+    return {
+        "controller": train["bc_controller"],
+        "dagger_rounds": int(train.get("bc_dagger", 0)),
+        **({"init_actor": init} if init else {}),
+    }
+
+
 def read_checkpoint(
     path: str | Path, required: Iterable[str] = ACTOR_KEYS, kind: str = "policy file"
 ) -> dict:
@@ -286,6 +303,8 @@ class LearnedPolicy(Controller):
         self.max_speed = float(data["max_speed"])
         self.actor_cfg = data["actor_cfg"]
         self.meta = {k: data[k] for k in PROVENANCE if k in data}
+        if "demonstrator" not in self.meta and (demo := demonstrator_provenance(data.get("train_config"))):
+            self.meta["demonstrator"] = demo
         self.task_overrides = flight_overrides(data.get("task"))
         actor = build_actor(self.actor_cfg, self.psto, self.max_speed)
         try:

@@ -8,15 +8,19 @@ own slide mode does) and finds the earliest point of it that it can reach first 
 takes the reversed path, where the evader goes when the blocker turns it back; any others chase.
 Roles come out of each pursuer's own view (itself and its teammates through the link), so the
 team is decentralised, as the learned pursuers are. Commands are at the speed limit, steered by
-the shared obstacle and wall repulsion and kept off teammates within ``spacing``.
+the shared obstacle and wall repulsion (with ``circulation``, turned round an obstacle in the
+way) and kept off teammates within ``spacing``.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
+from psto_mj.control.fields import tangent
 from psto_mj.policies.base import PursuerView
 from psto_mj.policies.heuristics import RepulsionParams, _check_params, _Heuristic, obstacle_repulsion
 
@@ -43,10 +47,38 @@ class PincerParams:
     """Push at contact, in units of the speed limit (falls linearly to 0 at ``spacing``)."""
     repulsion_gain: float = 0.6
     """Weight of the obstacle and wall repulsion, in units of the speed limit."""
+    circulation: float = 0.0
+    """Weight of the turn around an obstacle in the way: the repulsion's part against the target
+    direction, rotated 90 deg towards the target's side (0: none, the repulsion alone)."""
     repulsion: RepulsionParams = field(default_factory=RepulsionParams)
 
     def __post_init__(self) -> None:
         _check_params(self)
+
+
+@numba.njit(cache=True)
+def _slide(x0: float, y0: float, ux: float, uy: float, radius: float, steps: int) -> np.ndarray:
+    # Scalar arithmetic: the pincer predicts three paths per pursuer every step, and this loop in
+    # numpy cost more than the rest of a LiDAR simulation step.
+    out = np.empty((steps, 2))
+    x, y = x0, y0
+    speed = math.hypot(ux, uy)
+    for k in range(steps):
+        x += ux * STEP
+        y += uy * STEP
+        r = math.hypot(x, y)
+        if r > radius:
+            x, y = x * radius / r, y * radius / r
+            nx, ny = x / radius, y / radius
+            un = ux * nx + uy * ny
+            tx, ty = ux - un * nx, uy - un * ny
+            tn = math.hypot(tx, ty)
+            if tn > 1e-9:
+                ux, uy = tx / tn * speed, ty / tn * speed
+            else:
+                ux, uy = -ny * speed, nx * speed
+        out[k, 0], out[k, 1] = x, y
+    return out
 
 
 def slide_path(
@@ -54,21 +86,10 @@ def slide_path(
 ) -> np.ndarray:
     """(steps, 2) points, one per :data:`STEP`, of a body leaving ``start`` along ``direction``
     at ``speed`` that slides along the circle of ``radius`` once it reaches it."""
-    x = np.array(start, dtype=np.float64)
-    norm = np.linalg.norm(direction)
-    u = np.asarray(direction, dtype=np.float64) / norm * speed if norm > 1e-9 else np.zeros(2)
-    out = np.empty((steps, 2))
-    for k in range(steps):
-        x = x + u * STEP
-        r = np.linalg.norm(x)
-        if r > radius:
-            x *= radius / r
-            n = x / radius
-            t = u - (u @ n) * n
-            tn = np.linalg.norm(t)
-            u = (t / tn if tn > 1e-9 else np.array([-n[1], n[0]])) * speed
-        out[k] = x
-    return out
+    dx, dy = float(direction[0]), float(direction[1])
+    norm = math.hypot(dx, dy)
+    ux, uy = (dx / norm * speed, dy / norm * speed) if norm > 1e-9 else (0.0, 0.0)
+    return _slide(float(start[0]), float(start[1]), ux, uy, float(radius), int(steps))
 
 
 def intercept(path: np.ndarray, pos: np.ndarray, speed: float, reach: float) -> tuple[np.ndarray, float]:
@@ -118,6 +139,12 @@ class PincerPursuer(_Heuristic):
         v = to / max(float(np.linalg.norm(to)), 1e-6) * vp
         rep, _ = obstacle_repulsion(view, self.config.arena.radius, p.repulsion)
         v = v + p.repulsion_gain * vp * rep
+        # A repulsion straight against the target cancels the attraction and leaves the pursuer
+        # hovering behind the obstacle (the potential field's local minimum); turning the
+        # opposing part by 90 deg slides it round the obstacle instead.
+        against = -float(rep @ to) / max(float(np.linalg.norm(to)), 1e-6)
+        if p.circulation > 0.0 and against > 0.0:
+            v = v + p.circulation * vp * against * tangent(rep, to)
         for mate in view.mates_pos:
             away = view.pos - mate
             d = float(np.linalg.norm(away))

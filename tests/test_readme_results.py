@@ -49,6 +49,17 @@ TUNED_TEACHER_TABLE_II = (
     "teacher 25=results/table2_teacher_dagger/results.csv",
     "psto=results/table2_student/results.csv",
 )
+CIRC_STUDENT_2V1 = (
+    "circ r2=results/student_circ_2v1/results.csv",
+    "circ r2 seed 2=results/student_circ_2v1_seed2/results.csv",
+    "psto=results/student_2v1/results.csv",
+    "teacher=results/teacher_tuned_2v1/results.csv",
+)
+CIRC_STUDENT_TABLE_II = (
+    "circ r2=results/table2_student_circ/results.csv",
+    "psto=results/table2_student/results.csv",
+    "teacher=results/table2_teacher_tuned/results.csv",
+)
 STUDENT_TABLE_II = (
     "psto=results/table2_student/results.csv",
     "teacher=results/table2_teacher_dagger/results.csv",
@@ -131,6 +142,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         (STUDENT_TABLE_II, 9),
         (TUNED_TEACHER_2V1, 20),
         (TUNED_TEACHER_TABLE_II, 9),
+        (CIRC_STUDENT_2V1, 20),
+        (CIRC_STUDENT_TABLE_II, 9),
     ],
     ids=[
         "2v1",
@@ -142,6 +155,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         "student-table-ii",
         "tuned-teacher-2v1",
         "tuned-teacher-table-ii",
+        "circ-student-2v1",
+        "circ-student-table-ii",
     ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):

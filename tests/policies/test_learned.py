@@ -133,3 +133,37 @@ def test_a_policy_trained_behind_the_guard_flies_behind_it_from_pt_and_onnx(tmp_
 
     spec = _controller_specs(build_parser(), [str(tmp_path / "guarded.pt")])[0]
     assert json.loads(spec.task_overrides)["guard"] == guard
+
+
+def test_demonstrator_provenance_names_what_the_warm_start_cloned():
+    from psto_mj.policies.learned import demonstrator_provenance
+
+    run = {"bc_episodes": 300, "bc_controller": "pincer@p.json", "bc_dagger": 4, "init_actor": ""}
+    assert demonstrator_provenance(run) == {"controller": "pincer@p.json", "dagger_rounds": 4}
+    # Rounds from an init actor name it; an init actor without rounds replaced the warm start.
+    rounds = {**run, "bc_dagger": 2, "init_actor": "a.pt"}
+    expected = {"controller": "pincer@p.json", "dagger_rounds": 2, "init_actor": "a.pt"}
+    assert demonstrator_provenance(rounds) == expected
+    assert demonstrator_provenance({**run, "bc_dagger": 0, "init_actor": "a.pt"}) is None
+    assert demonstrator_provenance({**run, "bc_episodes": 0}) is None
+    assert demonstrator_provenance(None) is None
+
+
+def test_a_students_slim_file_and_onnx_keep_its_heuristic_demonstrator(tmp_path):
+    """The pincer's DAgger clone (committed): two rounds from the first four's actor, the pincer's
+    parameters committed beside it; the slim file and the ONNX export keep all of it."""
+    root = Path(__file__).resolve().parents[2]
+    student = LearnedPolicy(root / "checkpoints/student_circ_r2/model_1.pt")
+    demo = {
+        "controller": "pincer@checkpoints/student_circ/pincer.json",
+        "dagger_rounds": 2,
+        "init_actor": "runs/student_circ/model_1.pt",
+    }
+    assert student.meta["demonstrator"] == demo and "teacher" not in student.meta
+    slim = LearnedPolicy(student.save(tmp_path / "slim.pt"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        onnx = LearnedPolicy(slim.export_onnx(tmp_path / "slim.onnx"))
+    assert slim.meta["demonstrator"] == onnx.meta["demonstrator"] == demo
+    pincer = make_controller(demo["controller"].replace("checkpoints/", f"{root}/checkpoints/"))
+    assert pincer.params.circulation == 2.0

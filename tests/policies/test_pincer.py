@@ -7,7 +7,7 @@ import pytest
 
 from psto_mj.policies import make_controller
 from psto_mj.policies.base import PursuerView
-from psto_mj.policies.pincer import STEP, PincerPursuer, intercept, slide_path
+from psto_mj.policies.pincer import STEP, PincerParams, PincerPursuer, intercept, slide_path
 from psto_mj.policies.rollout import run_episode
 from psto_mj.tasks import make_env
 from psto_mj.tasks.config import TaskConfig
@@ -24,6 +24,12 @@ def test_slide_path_runs_straight_then_slides_along_the_circle_at_constant_speed
     assert np.all(np.diff(np.arctan2(path[25:, 1], path[25:, 0])) != 0)
 
 
+def test_slide_path_without_a_direction_stays_at_its_start():
+    np.testing.assert_array_equal(
+        slide_path(np.array([1.0, 2.0]), np.zeros(2), 1.0, 8.0, 3), [[1.0, 2.0]] * 3
+    )
+
+
 def test_intercept_is_the_first_point_reached_no_later_than_the_evader():
     # Evader along +x at 1 m/s from the origin; a pursuer at (5, 3) at 1 m/s, reach 0:
     # sqrt((t - 5)^2 + 9) <= t from t = 3.4 s on, at the point (3.4, 0).
@@ -37,7 +43,7 @@ def test_intercept_is_the_first_point_reached_no_later_than_the_evader():
     np.testing.assert_allclose(point, path[-1])
 
 
-def view(pos, mates, evader, evader_vel) -> PursuerView:
+def view(pos, mates, evader, evader_vel, obstacles=()) -> PursuerView:
     return PursuerView(
         pos=np.array(pos, float),
         vel=np.zeros(2),
@@ -46,7 +52,7 @@ def view(pos, mates, evader, evader_vel) -> PursuerView:
         mates_vel=np.zeros((len(mates), 2)),
         evader_pos=np.array(evader, float),
         evader_vel=np.array(evader_vel, float),
-        obstacles=np.zeros((0, 2)),
+        obstacles=np.array(obstacles, float).reshape(-1, 2),
     )
 
 
@@ -88,3 +94,48 @@ def test_the_pincer_catches_a_faster_evader_that_a_chaser_does_not():
         caught[name] = outcomes.count("capture")
     assert caught["pincer"] >= 3
     assert caught["pincer"] > caught["angelani"]
+
+
+class _FixedTarget(PincerPursuer):
+    """The pincer's steering towards a given point, its roles left out."""
+
+    def __init__(self, goal, circulation: float) -> None:
+        super().__init__(PincerParams(circulation=circulation))
+        self.goal = np.array(goal, float)
+
+    def target(self, view: PursuerView) -> np.ndarray:
+        return self.goal
+
+
+def _command(goal, circulation: float, obstacles) -> np.ndarray:
+    c = _FixedTarget(goal, circulation)
+    c.reset(TaskConfig(num_pursuers=1, num_obstacles=0, evader_speed=1.0))
+    return c.velocity(0, view((0.0, 0.0), [], (5.0, 0.0), (0.0, 0.0), obstacles))
+
+
+def test_circulation_turns_a_pursuer_round_an_obstacle_in_its_way():
+    """An obstacle point 0.9 m ahead, the target 5 m beyond it, slightly to the left (+y): the
+    repulsion alone (Khatib's |F| = eta (1/rho - 1/rho0) / rho^2 at clearance rho = 0.58 m, about
+    twice the unit force) all but cancels the attraction; circulation turns the part against
+    the target by 90 degrees, to the target's side."""
+    goal, box = (5.0, 0.3), [(0.9, 0.0)]
+    vp = TaskConfig().pursuer_max_speed
+    p = PincerParams()
+    rho = 0.9 - p.repulsion.body_radius
+    f = p.repulsion.eta * (1 / rho - 1 / p.repulsion.rho0) / rho**2
+    to = np.array(goal) / np.linalg.norm(goal)
+    still = _command(goal, 0.0, box)
+    np.testing.assert_allclose(still, vp * to + p.repulsion_gain * vp * f * np.array([-1.0, 0.0]), atol=1e-9)
+    assert np.linalg.norm(still) < 0.2 * vp  # the local minimum: next to no speed
+    turned = _command(goal, 2.0, box)
+    against = f * to[0]  # the repulsion's part against the target direction
+    np.testing.assert_allclose(turned, still + 2.0 * vp * against * np.array([0.0, 1.0]), atol=1e-9)
+    assert turned[1] > vp  # round the obstacle, on the left (the loop clips it to the speed limit)
+    # The target on the right: the turn goes right.
+    assert _command((5.0, -0.3), 2.0, box)[1] < -vp
+
+
+def test_circulation_leaves_a_free_path_alone():
+    """No obstacle within the repulsion's reach, or one behind the pursuer: the same command."""
+    for box in ([], [(-0.9, 0.0)], [(0.0, 5.0)]):
+        np.testing.assert_array_equal(_command((5.0, 0.3), 2.0, box), _command((5.0, 0.3), 0.0, box))

@@ -149,6 +149,7 @@ def test_an_offline_dagger_clone_of_a_teacher_file_learns_it_and_records_it_as_i
     ckpt = learns_and_names_its_teacher(cfg, out, teacher_path)
     slim = LearnedPolicy(LearnedPolicy(out / "latest.pt").save(tmp_path / "slim.pt"))
     assert slim.meta["teacher"]["path"] == str(teacher_path)
+    assert slim.meta["demonstrator"]["controller"] == str(teacher_path)
     assert slim.meta["wall_time"] == ckpt["wall_time"] > 0
 
 
