@@ -136,15 +136,17 @@ class PincerPursuer(_Heuristic):
     def velocity(self, i: int, view: PursuerView) -> np.ndarray:
         p, vp = self.params, self.config.pursuer_max_speed
         to = self.target(view) - view.pos
-        v = to / max(float(np.linalg.norm(to)), 1e-6) * vp
+        dist = max(float(np.linalg.norm(to)), 1e-6)
+        v = to / dist * vp
         rep, _ = obstacle_repulsion(view, self.config.arena.radius, p.repulsion)
         v = v + p.repulsion_gain * vp * rep
-        # A repulsion straight against the target cancels the attraction and leaves the pursuer
-        # hovering behind the obstacle (the potential field's local minimum); turning the
-        # opposing part by 90 deg slides it round the obstacle instead.
-        against = -float(rep @ to) / max(float(np.linalg.norm(to)), 1e-6)
-        if p.circulation > 0.0 and against > 0.0:
-            v = v + p.circulation * vp * against * tangent(rep, to)
+        if p.circulation > 0.0:
+            # A repulsion straight against the target cancels the attraction and leaves the
+            # pursuer hovering behind the obstacle (the potential field's local minimum); turning
+            # the opposing part by 90 deg slides it round the obstacle instead.
+            against = -float(rep @ to) / dist
+            if against > 0.0:
+                v = v + p.circulation * vp * against * tangent(rep, to)
         for mate in view.mates_pos:
             away = view.pos - mate
             d = float(np.linalg.norm(away))
