@@ -186,8 +186,12 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
 def demonstrator_provenance(train: dict[str, Any] | None) -> dict[str, Any] | None:
     """What a training run's warm start cloned, from its recorded ``train_config``: the
     demonstrator (a heuristic spec or a policy file), its DAgger rounds and the actor they started
-    from; None when the run cloned nothing (no warm start, or ``init_actor`` without rounds)."""
-    if not train or train.get("bc_episodes", 0) <= 0 or not train.get("bc_controller"):
+    from; None when the run cloned nothing (a distillation run, no episodes or demonstrator, or
+    ``init_actor`` without rounds). ``TrainingRun`` asks the same question to decide whether the
+    warm start runs, so the record and the run cannot disagree."""
+    if not train or train.get("algorithm") == "distillation":
+        return None  # a distillation run learns from its teacher instead
+    if train.get("bc_episodes", 0) <= 0 or not train.get("bc_controller"):
         return None
     init = train.get("init_actor", "")
     if init and train.get("bc_dagger", 0) <= 0:

@@ -30,7 +30,7 @@ from rsl_rl.algorithms import PPO, Distillation
 from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
 from psto_mj.policies.compat import library_mismatch, raised_in
-from psto_mj.policies.learned import LearnedPolicy, save_checkpoint
+from psto_mj.policies.learned import LearnedPolicy, demonstrator_provenance, save_checkpoint
 from psto_mj.tasks.config import TaskConfig, apply_overrides, config_to_dict
 from psto_mj.training.checkpoints import (
     load_actor_weights,
@@ -259,7 +259,8 @@ class TrainingRun:
         else:
             if teacher is not None:
                 load_into(self.runner.alg, teacher)  # an actor's weights: rsl-rl loads them as the teacher
-            warm = teacher is None and cfg.bc_episodes > 0 and bool(cfg.bc_controller)
+            # Whether the warm start runs is what the policy file's provenance reads back.
+            warm = demonstrator_provenance(dataclasses.asdict(cfg)) is not None
             if init is not None:
                 took_critic = load_actor_weights(self.runner.alg, init)
                 if not quiet:
@@ -268,7 +269,7 @@ class TrainingRun:
                         f"{'from it too' if took_critic else 'untrained'}",
                         file=sys.stderr,
                     )
-                if warm and cfg.bc_dagger > 0:  # the init actor is the clone the rounds start from
+                if warm:  # only with rounds: the init actor is the clone they start from
                     self.warm_start(demonstrate=False)
             elif warm:
                 self.warm_start()

@@ -146,6 +146,7 @@ def test_demonstrator_provenance_names_what_the_warm_start_cloned():
     assert demonstrator_provenance(rounds) == expected
     assert demonstrator_provenance({**run, "bc_dagger": 0, "init_actor": "a.pt"}) is None
     assert demonstrator_provenance({**run, "bc_episodes": 0}) is None
+    assert demonstrator_provenance({**run, "algorithm": "distillation"}) is None  # no warm start runs
     assert demonstrator_provenance(None) is None
 
 
