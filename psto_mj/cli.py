@@ -2,6 +2,7 @@
 
 - :func:`fail`: a usage error, exit status 2, no traceback;
 - :func:`parse_assignments`: ``KEY=VALUE`` flags (``--set``, ``--override``), values as JSON;
+- :func:`parse_list`: comma-separated values (``--speeds``, ``--team-sizes``);
 - :func:`flag_error`: a config error re-worded to name the flag that set the bad field;
 - :func:`episode_parser`, :func:`add_env_arguments`, :func:`env_from_args`: the flags that pick
   a controller and an episode's conditions (render, the recorder).
@@ -51,6 +52,22 @@ def parse_assignments(items: Iterable[str], flag: str, keys: Iterable[str] | Non
             raise ValueError(f"{flag} {item!r}: expected KEY=VALUE with KEY one of {', '.join(allowed)}")
         out[key] = parse_value(text.strip())
     return out
+
+
+def parse_list(parser: argparse.ArgumentParser, flag: str, text: str, kind: type, allowed: str) -> list:
+    """Sorted unique values of a comma list; an empty or malformed one is a usage error."""
+    items = [t.strip() for t in text.split(",")]
+    if any(not t for t in items):
+        fail(parser, f"{flag}: empty list or empty item in {text!r}; give comma-separated {allowed}")
+    values = []
+    for t in items:
+        try:
+            values.append(kind(t))
+        except ValueError:
+            fail(
+                parser, f"{flag}: {t!r} is not {'an integer' if kind is int else 'a number'}; give {allowed}"
+            )
+    return sorted(set(values))
 
 
 def flag_error(err: Exception, owner: str, flags: Mapping[str, str], default: str | None = None) -> str:

@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from psto_mj.cli import add_override_flag, fail, flag_error, parse_assignments
+from psto_mj.cli import add_override_flag, fail, flag_error, parse_assignments, parse_list
 from psto_mj.evaluation.cluster import require_ray
 from psto_mj.evaluation.grid import (
     Condition,
@@ -79,22 +79,6 @@ CONFIG_FLAGS = {
     "episode_steps": "--episode-steps",
 }
 """TaskConfig fields set by this command's flags; errors in any other field come from --override."""
-
-
-def _parse_list(parser: argparse.ArgumentParser, flag: str, text: str, kind: type, allowed: str) -> list:
-    """Sorted unique values of a comma list; an empty or malformed one is a usage error."""
-    items = [t.strip() for t in text.split(",")]
-    if any(not t for t in items):
-        fail(parser, f"{flag}: empty list or empty item in {text!r}; give comma-separated {allowed}")
-    values = []
-    for t in items:
-        try:
-            values.append(kind(t))
-        except ValueError:
-            fail(
-                parser, f"{flag}: {t!r} is not {'an integer' if kind is int else 'a number'}; give {allowed}"
-            )
-    return sorted(set(values))
 
 
 DEFAULT_GRID = {"speeds": "0.8,1.0,1.2,1.4,1.6", "obstacles": "0,3,6,9", "team_sizes": "2"}
@@ -254,11 +238,11 @@ def _conditions(
     from psto_mj.tasks.config import EVADER_SPEED_RANGE, MAX_OBSTACLES, MAX_PURSUERS
 
     lo, hi = EVADER_SPEED_RANGE
-    speeds = _parse_list(parser, "--speeds", args.speeds, float, f"numbers in [{lo}, {hi}] m/s, e.g. 0.8,1.0")
-    obstacles = _parse_list(
+    speeds = parse_list(parser, "--speeds", args.speeds, float, f"numbers in [{lo}, {hi}] m/s, e.g. 0.8,1.0")
+    obstacles = parse_list(
         parser, "--obstacles", args.obstacles, int, f"integers 0..{MAX_OBSTACLES}, e.g. 0,3"
     )
-    teams = _parse_list(parser, "--team-sizes", args.team_sizes, int, f"integers 1..{MAX_PURSUERS}, e.g. 2,3")
+    teams = parse_list(parser, "--team-sizes", args.team_sizes, int, f"integers 1..{MAX_PURSUERS}, e.g. 2,3")
     conds = [Condition(v, o, t) for t in teams for v in speeds for o in obstacles]
     for c in conds:
         try:

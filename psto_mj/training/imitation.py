@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from psto_mj.cli import add_override_flag, fail, parse_assignments
+from psto_mj.cli import add_override_flag, fail, parse_assignments, parse_list
 from psto_mj.control.controllers import clip_speed
 from psto_mj.policies.compat import PolicyLoadError
 from psto_mj.policies.learned import LearnedPolicy
@@ -69,10 +69,6 @@ def imitation_error(
     }
 
 
-def _ints(text: str) -> list[int]:
-    return [int(x) for x in text.split(",") if x.strip()]
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m psto_mj.training.imitation",
@@ -96,8 +92,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_override_flag(parser, "TaskConfig field for every episode, e.g. evader.brake=true (repeatable)")
     parser.add_argument("--json", action="store_true", help="print one JSON object per team size")
     args = parser.parse_args(argv)
+    sizes = parse_list(parser, "--team-sizes", args.team_sizes, int, "integers, e.g. 2,3,4")
     try:
-        sizes = _ints(args.team_sizes)
         overrides = parse_assignments(args.override, "--override")
         stages = [
             Stage(n, (args.speed, args.speed), (args.obstacles, args.obstacles), args.capture_radius)
@@ -105,8 +101,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         ]
         if args.episodes < 1:
             raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
-        if not sizes:
-            raise ValueError("--team-sizes lists no team size")
     except ValueError as err:
         fail(parser, str(err))
     for stage in stages:
