@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from tensordict import TensorDict
 
 from psto_mj.perception.psto import PSTOConfig
 from psto_mj.policies.actor import actor_obs_example
@@ -162,16 +163,23 @@ def build_actor(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -
         raise library_mismatch("rsl-rl-lib", err) from err
 
 
-def _build(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> torch.nn.Module:
-    from rsl_rl.utils import resolve_class
-
+def observation_example(psto: PSTOConfig) -> TensorDict:
+    """One row of zeros of every observation group a model may read (``psto``, ``proprio``,
+    ``critic``, ``intent``), shaped as the task makes them with ``psto``."""
     from psto_mj.tasks.kernels import GLOBAL_STATE_DIM
     from psto_mj.tasks.perception import intent_dim
 
-    cls, cfg = resolve_class(rsl_actor_cfg(actor_cfg, max_speed))
     obs = actor_obs_example(psto.rows, psto.cols)
     obs["critic"] = torch.zeros(1, GLOBAL_STATE_DIM)
     obs["intent"] = torch.zeros(1, intent_dim(psto))
+    return obs
+
+
+def _build(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> torch.nn.Module:
+    from rsl_rl.utils import resolve_class
+
+    cls, cfg = resolve_class(rsl_actor_cfg(actor_cfg, max_speed))
+    obs = observation_example(psto)
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints a note about shared encoders
         return cls(obs, {"actor": actor_obs_groups(actor_cfg)}, "actor", 2, **cfg)
 

@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     from psto_mj.policies.learned import PolicyLoadError
     from psto_mj.training.checkpoints import load_checkpoint, read_init_actor, read_teacher, resume_config
     from psto_mj.training.config import PRESETS, make_config, parse_settings
-    from psto_mj.training.runner import train
+    from psto_mj.training.runner import read_rows, train
 
     parser = argparse.ArgumentParser(
         prog="python -m psto_mj.train",
@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    resume = teacher = init = None
+    resume = teacher = init = rows = None
     try:
         flags = {
             "seed": args.seed,
@@ -156,11 +156,13 @@ def main(argv: list[str] | None = None) -> int:
             teacher = read_teacher(cfg.teacher_checkpoint)  # a missing or broken teacher fails here
         if cfg.init_actor and resume is None:
             init = read_init_actor(cfg.init_actor, cfg.actor)  # a missing or foreign actor fails here
+        if cfg.bc_rows and resume is None:
+            rows = read_rows(cfg)  # a missing or foreign demonstrations file fails here
         if args.ray_address and cfg.backend != "ray":
             raise ValueError("--ray-address: only with --backend ray")
         if cfg.backend == "ray":
             require_ray()
-    except (ValueError, PolicyLoadError, ImportError) as err:
+    except (ValueError, PolicyLoadError, ImportError, FileNotFoundError) as err:
         fail(parser, str(err))
     if args.stage is not None and not 0 <= args.stage < len(cfg.stages):
         fail(
@@ -168,7 +170,9 @@ def main(argv: list[str] | None = None) -> int:
             f"--stage must be in [0, {len(cfg.stages) - 1}] (the curriculum's stages), got {args.stage}",
         )
     try:
-        onnx_path = train(cfg, out, resume, quiet=args.quiet, stage=args.stage, teacher=teacher, init=init)
+        onnx_path = train(
+            cfg, out, resume, quiet=args.quiet, stage=args.stage, teacher=teacher, init=init, rows=rows
+        )
     except ConnectionError as err:  # Ray's head not reachable
         fail(parser, f"--ray-address: {err}")
     print(f"{out}: checkpoint latest.pt, policy {onnx_path.name}, curve learning_curve.png")

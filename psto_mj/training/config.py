@@ -21,6 +21,7 @@ from psto_mj.policies.learned import (
     DEFAULT_TEACHER_CFG,
     actor_kind,
     actor_obs_groups,
+    demonstrator_provenance,
     rsl_actor_cfg,
 )
 from psto_mj.tasks.config import TaskConfig, apply_overrides
@@ -116,6 +117,13 @@ class TrainConfig:
     """DAgger rounds after the warm start's cloning: each flies ``bc_episodes`` episodes with the
     cloned actor, labels every visited state with ``bc_controller`` and refits on all the
     demonstrations so far (the clone learns to recover from its own mistakes)."""
+    bc_rows: str = ""
+    """A demonstrations file (a run's ``demonstrations.npz``, see ``bc_keep_rows``) whose rows the
+    warm start's fits start from: its demonstrations and DAgger rounds add to them, so a run that
+    continues a clone (``init_actor``) refits on its predecessor's rows as well. "" for none."""
+    bc_keep_rows: bool = False
+    """Write every row of the warm start (with ``bc_rows``' own) to ``demonstrations.npz`` in the
+    run folder, about 3 kB a row (2 GB for the shipped student's 658 k), for a later ``bc_rows``."""
     critic_warmup: int = 0
     """PPO iterations at the start of a run in which only the critic learns. A critic fitted to
     a demonstrator's returns misjudges the sampling policy's, and its advantages unlearn the
@@ -142,6 +150,16 @@ class TrainConfig:
         check_int(owner, "critic_warmup", self.critic_warmup, lo=0)
         check_int(owner, "bc_dagger", self.bc_dagger, lo=0)
         check_real(owner, "bc_kappa", self.bc_kappa, 2.0, 1000.0, lo_open=True)
+        check_bool(owner, "bc_keep_rows", self.bc_keep_rows)
+        if not isinstance(self.bc_rows, str):
+            fail(owner, "bc_rows", "a demonstrations file's path or empty", self.bc_rows)
+        if (self.bc_rows or self.bc_keep_rows) and demonstrator_provenance(dataclasses.asdict(self)) is None:
+            name, value = ("bc_rows", self.bc_rows) if self.bc_rows else ("bc_keep_rows", True)
+            requirement = (
+                "unset unless the warm start runs "
+                "(bc_episodes > 0, a bc_controller, bc_dagger > 0 with init_actor)"
+            )
+            fail(owner, name, requirement, value)
         if self.algorithm == "distillation" and not self.teacher_checkpoint:
             fail(owner, "teacher_checkpoint", "a policy file for distillation (--teacher PATH)", "")
         if (self.num_envs * self.steps_per_env) % self.mini_batches:

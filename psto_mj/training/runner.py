@@ -30,7 +30,12 @@ from rsl_rl.algorithms import PPO, Distillation
 from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
 from psto_mj.policies.compat import library_mismatch, raised_in
-from psto_mj.policies.learned import LearnedPolicy, demonstrator_provenance, save_checkpoint
+from psto_mj.policies.learned import (
+    LearnedPolicy,
+    demonstrator_provenance,
+    observation_example,
+    save_checkpoint,
+)
 from psto_mj.tasks.config import TaskConfig, apply_overrides, config_to_dict
 from psto_mj.training.checkpoints import (
     load_actor_weights,
@@ -170,6 +175,8 @@ class TrainingRun:
             ``cfg.teacher_checkpoint`` here).
         init: a new run's starting actor as :func:`read_init_actor` returned it (None: read
             ``cfg.init_actor`` here).
+        rows: a new run's earlier demonstrations as :func:`read_rows` returned them (None: read
+            ``cfg.bc_rows`` here).
     """
 
     def __init__(
@@ -181,6 +188,7 @@ class TrainingRun:
         stage: int | None = None,
         teacher: dict[str, Any] | None = None,
         init: dict[str, Any] | None = None,
+        rows: Any = None,
     ) -> None:
         from psto_mj.training.vecenv import PursuitVecEnv
 
@@ -206,6 +214,11 @@ class TrainingRun:
             self.curriculum.load_state_dict(resume["curriculum"])
         if stage is not None:
             self.curriculum.load_state_dict({"stage": stage})
+        # Earlier rows for the warm start, read before the workers start: a bad file fails cleanly.
+        if resume is not None:
+            rows = None  # a resumed run's warm start is done
+        elif cfg.bc_rows and rows is None:
+            rows = read_rows(cfg)
         # Resumed runs continue with fresh episodes: the world seeds move on with the iteration.
         seed = cfg.seed + 1000 * rank + (resume or {}).get("iteration", 0)
         self.env = PursuitVecEnv(
@@ -270,9 +283,9 @@ class TrainingRun:
                         file=sys.stderr,
                     )
                 if warm:  # only with rounds: the init actor is the clone they start from
-                    self.warm_start(demonstrate=False)
+                    self.warm_start(demonstrate=False, rows=rows)
             elif warm:
-                self.warm_start()
+                self.warm_start(rows=rows)
 
     def _demonstrator(self) -> dict[str, Any] | None:
         """A warm start that clones a policy file makes that policy the run's teacher."""
@@ -287,13 +300,14 @@ class TrainingRun:
         """PPO iterations completed (the index of the next one)."""
         return self.runner.completed
 
-    def warm_start(self, demonstrate: bool = True) -> None:
+    def warm_start(self, demonstrate: bool = True, rows: Any = None) -> None:
         """Clone ``bc_controller`` into the actor (and fit the critic) before the first PPO iteration.
 
         ``demonstrate=False`` (an actor started with ``init_actor``): no demonstrator episodes and
-        no first fit; the ``bc_dagger`` rounds start from the actor as it is.
+        no first fit; the ``bc_dagger`` rounds start from the actor as it is. ``rows``: earlier
+        demonstrations (``bc_rows``) that every fit includes.
         """
-        from psto_mj.training.warm_start import collect
+        from psto_mj.training.warm_start import ROWS_FILE, collect, merge, save_rows
 
         cfg = self.cfg
         t0 = time.time()
@@ -303,23 +317,28 @@ class TrainingRun:
         # seeds do not depend on where they run).
         workers = cfg.workers if cfg.backend == "local" else min(cfg.workers, os.cpu_count() or 1)
         task = cfg.task if cfg.bc_task is None else cfg.bc_task
-        demos, stats = None, {}
+        demos, stats = rows, {}
         if demonstrate:
-            demos = collect(
+            flown = collect(
                 cfg.bc_controller, stages, cfg.bc_episodes, task, workers, cfg.seed, cfg.gamma, not self.quiet
             )
+            demos = flown if rows is None else merge([rows, flown])
             stats = self._clone(demos)
-            stats["capture_rate"] = demos.outcomes.count("capture") / len(demos.outcomes)
+            stats["capture_rate"] = flown.outcomes.count("capture") / len(flown.outcomes)
         demos, rounds = self._dagger(demos, stages, task, workers)
         self.wall += time.time() - t0
         if not demonstrate:  # the last round's fit is the clone's
             stats = {k: v for k, v in rounds[-1].items() if k not in ("round", "capture_rate")}
             stats["init_actor"] = cfg.init_actor
         stats.update(samples=len(demos), seconds=round(time.time() - t0, 1), controller=cfg.bc_controller)
+        if rows is not None:
+            stats.update(rows_from=cfg.bc_rows, rows_loaded=len(rows))
         if rounds:
             stats["dagger"] = rounds
         if self.out is not None and self.rank == 0:
             (self.out / "warm_start.json").write_text(json.dumps(stats, indent=2))
+            if cfg.bc_keep_rows:
+                save_rows(demos, self.out / ROWS_FILE)
 
     def _dagger(self, demos: Any, stages: list, task: dict, workers: int) -> tuple[Any, list[dict]]:
         """``bc_dagger`` rounds: fly the clone, label with ``bc_controller``, refit on everything
@@ -445,6 +464,15 @@ class TrainingRun:
         self.env.close()
 
 
+def read_rows(cfg: TrainConfig) -> Any:
+    """``cfg.bc_rows``' demonstrations, checked against the rows ``cfg.task`` makes."""
+    from psto_mj.training.warm_start import load_rows
+
+    psto = apply_overrides(TaskConfig(), cfg.task).psto
+    widths = {k: tuple(v.shape[1:]) for k, v in observation_example(psto).items()}
+    return load_rows(Path(cfg.bc_rows), widths)
+
+
 def train(
     cfg: TrainConfig,
     out: Path,
@@ -453,10 +481,11 @@ def train(
     stage: int | None = None,
     teacher: dict[str, Any] | None = None,
     init: dict[str, Any] | None = None,
+    rows: Any = None,
 ) -> Path:
     """Run training into ``out`` (see :class:`TrainingRun`); returns the exported ONNX policy's path."""
     out.mkdir(parents=True, exist_ok=True)
-    run = TrainingRun(cfg, out, resume, quiet, stage, teacher, init)
+    run = TrainingRun(cfg, out, resume, quiet, stage, teacher, init, rows)
     try:
         if run.rank == 0:
             (out / "config.json").write_text(

@@ -14,6 +14,7 @@ of the heuristic's own episodes never sees the states its own errors lead to.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -148,6 +149,49 @@ def merge(parts: list[Demonstrations]) -> Demonstrations:
     """One set of demonstrations from several (an episode's each, or DAgger's rounds)."""
     cat = {k: np.concatenate([getattr(p, k) for p in parts]) for k in ROWS}
     return Demonstrations(**cat, outcomes=[o for p in parts for o in p.outcomes])
+
+
+ROWS_FILE = "demonstrations.npz"
+"""Where a run with ``TrainConfig.bc_keep_rows`` writes its warm start's rows."""
+
+
+def save_rows(demos: Demonstrations, path: Path) -> None:
+    """Write every row (and the episodes' outcomes) to ``path``, atomically: a crash mid-write
+    never leaves a partial file for a later run's ``bc_rows`` to read."""
+    tmp = path.with_name(path.name + ".tmp.npz")
+    arrays = {k: getattr(demos, k) for k in ROWS}
+    np.savez(tmp, outcomes=np.array(demos.outcomes, dtype=str), **arrays)
+    tmp.replace(path)
+
+
+def load_rows(path: Path, widths: dict[str, tuple[int, ...]]) -> Demonstrations:
+    """Rows :func:`save_rows` wrote, checked against the shape of each row the task makes now
+    (``widths``: field -> per-row shape); any other file is refused with what is wrong."""
+    if not path.is_file():
+        raise FileNotFoundError(f"demonstrations file {path} does not exist (a run's {ROWS_FILE})")
+    fields = None
+    try:
+        data = np.load(path, allow_pickle=False)
+        if isinstance(data, np.lib.npyio.NpzFile):  # not a single .npy array
+            with data:
+                fields = {k: data[k] for k in data.files}
+    except (OSError, ValueError):  # not an archive, or one holding Python objects
+        pass
+    if fields is None:
+        raise ValueError(f"demonstrations file {path} is not a {ROWS_FILE} written by a run")
+    missing = [k for k in (*ROWS, "outcomes") if k not in fields]
+    if missing:
+        raise ValueError(f"demonstrations file {path} lacks {', '.join(missing)}; write it with bc_keep_rows")
+    n = len(fields["action"])
+    for key, shape in {**widths, "action": (2,), "returns": ()}.items():
+        got = fields[key].shape
+        if got != (n, *shape):
+            raise ValueError(
+                f"demonstrations file {path}: {key} rows have shape {got[1:]} for {got[0]} rows, "
+                f"the task makes {shape} for each of {n} (another PSTO or task configuration?)"
+            )
+    outcomes = [str(o) for o in fields.pop("outcomes")]
+    return Demonstrations(**{k: fields[k] for k in ROWS}, outcomes=outcomes)
 
 
 def clone(

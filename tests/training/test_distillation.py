@@ -119,24 +119,24 @@ def test_a_student_starts_from_its_init_actor_and_acts_on_its_mean(tmp_path):
 
 
 def offline_dagger_config(teacher_path, **fields):
-    """A tiny warm start with ``teacher_path`` as demonstrator, one DAgger round, one PPO iteration."""
+    """A tiny warm start with ``teacher_path`` as demonstrator, one DAgger round, one PPO iteration
+    (``fields`` change any of it)."""
     stage = {"team_size": 2, "speed": (1.0, 1.0), "obstacles": (3, 3), "capture_radius": 1.4}
-    return make_config(
-        "default",
-        bc_controller=str(teacher_path),
-        bc_episodes=3,
-        bc_dagger=1,
-        bc_epochs=25,
-        critic_warmup=1,
-        iterations=1,
-        num_envs=12,
-        workers=0,
-        steps_per_env=8,
-        mini_batches=2,
-        stages=(stage,),
-        task={"episode_steps": 40, "randomization": {"enabled": True}},
-        **fields,
-    )
+    tiny = {
+        "bc_controller": str(teacher_path),
+        "bc_episodes": 3,
+        "bc_dagger": 1,
+        "bc_epochs": 25,
+        "critic_warmup": 1,
+        "iterations": 1,
+        "num_envs": 12,
+        "workers": 0,
+        "steps_per_env": 8,
+        "mini_batches": 2,
+        "stages": (stage,),
+        "task": {"episode_steps": 40, "randomization": {"enabled": True}},
+    }
+    return make_config("default", **{**tiny, **fields})
 
 
 def test_an_offline_dagger_clone_of_a_teacher_file_learns_it_and_records_it_as_its_teacher(tmp_path):
@@ -171,3 +171,45 @@ def test_dagger_rounds_from_an_init_actor_learn_the_teacher_from_the_actors_own_
     (only,) = stats["dagger"]
     assert stats["samples"] == only["samples"] > 0  # every row is from the init actor's round
     assert stats["action_mse"] == only["action_mse"]
+
+
+def test_a_continued_clone_refits_on_its_predecessors_rows_and_its_own(tmp_path):
+    """``bc_keep_rows`` writes every row of the warm start; a run that continues the clone
+    (``init_actor``) with ``bc_rows`` fits on those rows and its own round's, which the file it
+    keeps then holds in that order. A run whose warm start does not run refuses both options."""
+    import json
+
+    import pytest
+
+    from psto_mj.training.warm_start import ROWS_FILE, load_rows
+    from psto_mj.validation import ConfigError
+
+    teacher_path = random_teacher(tmp_path / "teacher.pt")
+    first = tmp_path / "first"
+    train(offline_dagger_config(teacher_path, bc_epochs=1, bc_keep_rows=True), first, quiet=True)
+    first_stats = json.loads((first / "warm_start.json").read_text())
+    widths = {"psto": (2, 6, 120), "proprio": (12,), "critic": (59,), "intent": (92,)}
+    kept = load_rows(first / ROWS_FILE, widths)
+    assert len(kept) == first_stats["samples"] > 0
+
+    second = tmp_path / "second"
+    cfg = offline_dagger_config(
+        teacher_path,
+        bc_epochs=1,
+        init_actor=str(first / "latest.pt"),
+        bc_rows=str(first / ROWS_FILE),
+        bc_keep_rows=True,
+    )
+    train(cfg, second, quiet=True)
+    stats = json.loads((second / "warm_start.json").read_text())
+    assert stats["rows_loaded"] == len(kept) and stats["rows_from"] == str(first / ROWS_FILE)
+    (only,) = stats["dagger"]
+    both = load_rows(second / ROWS_FILE, widths)
+    assert len(both) == stats["samples"] == only["samples"] > len(kept)
+    np.testing.assert_array_equal(both.action[: len(kept)], kept.action)
+    assert both.outcomes[: len(kept.outcomes)] == kept.outcomes
+
+    with pytest.raises(ConfigError, match="bc_rows must be unset unless the warm start runs"):
+        make_config("student", teacher_checkpoint=str(teacher_path), bc_rows=str(first / ROWS_FILE))
+    with pytest.raises(ConfigError, match="bc_keep_rows"):
+        offline_dagger_config(teacher_path, init_actor=str(first), bc_dagger=0, bc_keep_rows=True)

@@ -47,3 +47,33 @@ def test_merged_demonstrations_keep_every_row_in_order():
     np.testing.assert_array_equal(both.action[: len(a)], a.action)
     np.testing.assert_array_equal(both.action[len(a) :], b.action)
     assert both.outcomes == a.outcomes + b.outcomes
+
+
+WIDTHS = {"psto": (2, 6, 120), "proprio": (12,), "critic": (59,), "intent": (92,)}
+"""Per-row shapes the default task makes (the loader checks a file against them)."""
+
+
+def test_saved_rows_load_back_exactly_and_other_files_are_refused(tmp_path):
+    import pytest
+
+    from psto_mj.training.warm_start import load_rows, save_rows
+
+    demos = collect("pincer", [STAGE], 2, TASK, 0, 3, 0.99, progress=False)
+    path = tmp_path / "demonstrations.npz"
+    save_rows(demos, path)
+    back = load_rows(path, WIDTHS)
+    for key in ("psto", "proprio", "critic", "intent", "action", "returns"):
+        np.testing.assert_array_equal(getattr(back, key), getattr(demos, key))
+        assert getattr(back, key).dtype == getattr(demos, key).dtype
+    assert back.outcomes == demos.outcomes and len(back) == len(demos) == 2 * 2 * 30
+    assert not list(tmp_path.glob("*.tmp*"))  # written atomically
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        load_rows(tmp_path / "none.npz", WIDTHS)
+    np.savez(tmp_path / "partial.npz", action=demos.action)
+    with pytest.raises(ValueError, match="lacks psto, proprio"):
+        load_rows(tmp_path / "partial.npz", WIDTHS)
+    with pytest.raises(ValueError, match=r"psto rows have shape \(2, 6, 120\).*makes \(2, 6, 60\)"):
+        load_rows(path, {**WIDTHS, "psto": (2, 6, 60)})
+    (tmp_path / "text.npz").write_text("not an archive")
+    with pytest.raises(ValueError, match="not a demonstrations.npz"):
+        load_rows(tmp_path / "text.npz", WIDTHS)
