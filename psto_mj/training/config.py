@@ -173,6 +173,10 @@ class TrainConfig:
         if self.bc_task is not None:
             apply_overrides(TaskConfig(), self.bc_task)
 
+    def demonstration_task(self) -> dict:
+        """TaskConfig overrides of the warm start's worlds: ``bc_task``, else ``task``."""
+        return self.task if self.bc_task is None else self.bc_task
+
     def worker_backend(self) -> Backend:
         """Where the simulation workers run."""
         return Backend(self.backend, self.ray_address or None)

@@ -316,7 +316,7 @@ class TrainingRun:
         # demonstrations, a few hundred episodes once, run on this machine's processes (their
         # seeds do not depend on where they run).
         workers = cfg.workers if cfg.backend == "local" else min(cfg.workers, os.cpu_count() or 1)
-        task = cfg.task if cfg.bc_task is None else cfg.bc_task
+        task = cfg.demonstration_task()
         demos, stats = rows, {}
         if demonstrate:
             flown = collect(
@@ -465,10 +465,10 @@ class TrainingRun:
 
 
 def read_rows(cfg: TrainConfig) -> Any:
-    """``cfg.bc_rows``' demonstrations, checked against the rows ``cfg.task`` makes."""
+    """``cfg.bc_rows``' demonstrations, checked against the rows the warm start's worlds make."""
     from psto_mj.training.warm_start import load_rows
 
-    psto = apply_overrides(TaskConfig(), cfg.task).psto
+    psto = apply_overrides(TaskConfig(), cfg.demonstration_task()).psto
     widths = {k: tuple(v.shape[1:]) for k, v in observation_example(psto).items()}
     return load_rows(Path(cfg.bc_rows), widths)
 

@@ -77,3 +77,21 @@ def test_saved_rows_load_back_exactly_and_other_files_are_refused(tmp_path):
     (tmp_path / "text.npz").write_text("not an archive")
     with pytest.raises(ValueError, match="not a demonstrations.npz"):
         load_rows(tmp_path / "text.npz", WIDTHS)
+
+
+def test_kept_rows_are_checked_against_the_warm_starts_worlds_not_the_training_task(tmp_path):
+    """The demonstrations are made in ``bc_task``'s worlds (the teacher trains without LiDAR but
+    clones in worlds with it), so a file's rows must match that task's PSTO."""
+    import pytest
+
+    from psto_mj.training.config import make_config
+    from psto_mj.training.runner import read_rows
+    from psto_mj.training.warm_start import save_rows
+
+    path = tmp_path / "demonstrations.npz"
+    save_rows(collect("pincer", [STAGE], 1, TASK, 0, 3, 0.99, progress=False), path)
+    narrow = {"psto": {"cols": 60}}
+    fits = make_config("default", bc_rows=str(path), task=narrow, bc_task={})
+    assert len(read_rows(fits)) == 2 * 30
+    with pytest.raises(ValueError, match=r"psto rows have shape \(2, 6, 120\).*makes \(2, 6, 60\)"):
+        read_rows(make_config("default", bc_rows=str(path), bc_task=narrow))
