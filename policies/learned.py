@@ -110,6 +110,27 @@ def beta_distribution_cfg(max_speed: float) -> dict[str, Any]:
     }
 
 
+def gaussian_distribution_cfg(max_speed: float) -> dict[str, Any]:
+    """rsl-rl distribution config: a tanh-squashed Gaussian scaled to [-v_max, v_max]^2, the head
+    rsl-rl's SAC requires (its log-probabilities are exact under the squashing)."""
+    return {
+        "class_name": "rsl_rl.modules.distribution:SquashedGaussianDistribution",
+        "action_range": (-max_speed, max_speed),
+    }
+
+
+HEADS = {"beta": beta_distribution_cfg, "gaussian": gaussian_distribution_cfg}
+"""An actor configuration's ``head`` (absent: ``beta``, every actor before SAC): its output distribution."""
+
+
+def actor_head(actor_cfg: dict[str, Any]) -> str:
+    """``beta`` (PPO and distillation) or ``gaussian`` (SAC) for ``actor_cfg``."""
+    head = actor_cfg.get("head", "beta")
+    if head not in HEADS:
+        raise PolicyLoadError(f"unknown actor head {head!r}; known: {', '.join(HEADS)}")
+    return head
+
+
 def actor_kind(actor_cfg: dict[str, Any]) -> str:
     """``psto`` or ``teacher`` (checkpoints written before the teacher existed have no ``kind``)."""
     kind = actor_cfg.get("kind", "psto")
@@ -125,8 +146,8 @@ def actor_obs_groups(actor_cfg: dict[str, Any]) -> list[str]:
 
 def rsl_actor_cfg(actor_cfg: dict[str, Any], max_speed: float) -> dict[str, Any]:
     """rsl-rl's model configuration (``class_name`` + keyword arguments) for ``actor_cfg``."""
-    cfg = {k: v for k, v in actor_cfg.items() if k not in ("class_name", "kind")}
-    cfg.setdefault("distribution_cfg", beta_distribution_cfg(max_speed))
+    cfg = {k: v for k, v in actor_cfg.items() if k not in ("class_name", "kind", "head")}
+    cfg.setdefault("distribution_cfg", HEADS[actor_head(actor_cfg)](max_speed))
     kind = actor_kind(actor_cfg)
     if kind == "psto":
         return {"class_name": "psto_mj.policies.actor:PSTOActor", **cfg}

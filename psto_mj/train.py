@@ -6,6 +6,7 @@
     python -m psto_mj.train --resume runs/default/model_150.pt --stage 4 --out runs/r14
                                                      # continue in curriculum stage 4 instead
     python -m psto_mj.train --preset teacher --out runs/teacher     # privileged-state teacher (PPO)
+    python -m psto_mj.train --preset teacher_sac --out runs/teacher_sac   # the same on SAC
     python -m psto_mj.train --preset student --teacher runs/teacher/latest.pt --out runs/student
                                                      # distil it into the PSTO actor (DAgger)
 

@@ -22,18 +22,18 @@ from psto_mj.policies.learned import (
     read_checkpoint,
 )
 from psto_mj.tasks.config import TaskConfig, config_to_dict
-from psto_mj.training.config import TrainConfig, config_from_checkpoint
+from psto_mj.training.config import BEFORE_OPTION, TrainConfig, config_from_checkpoint
 from psto_mj.training.curriculum import Curriculum
 
-TRAINING_KEYS = (
-    *ACTOR_KEYS,
-    "optimizer_state_dict",
-    "iteration",
-    "curriculum",
-    "train_config",
-)
-"""What resuming reads from a checkpoint (all of them, in checkpoints of every version; PPO's
-also hold ``critic_state_dict``, distillation's ``student_state_dict`` and ``teacher_state_dict``)."""
+TRAINING_KEYS = (*ACTOR_KEYS, "iteration", "curriculum", "train_config")
+"""What resuming reads from every training checkpoint (all of them, in checkpoints of every version)."""
+ALGORITHM_KEYS: dict[str, tuple[str, ...]] = {
+    "ppo": ("optimizer_state_dict",),
+    "distillation": ("optimizer_state_dict",),
+    "sac": ("critic_state_dict", "target_critic_state_dict", "actor_optimizer_state_dict", "log_alpha"),
+}
+"""What each algorithm's checkpoints hold besides :data:`TRAINING_KEYS` (PPO's also hold
+``critic_state_dict``, distillation's ``student_state_dict`` and ``teacher_state_dict``)."""
 
 
 def load_checkpoint(path: str | Path) -> tuple[dict[str, Any], Path]:
@@ -43,7 +43,14 @@ def load_checkpoint(path: str | Path) -> tuple[dict[str, Any], Path]:
         path = path / "latest.pt"
     if not path.is_file():
         raise PolicyLoadError(f"checkpoint {path} does not exist")
-    return read_checkpoint(path, TRAINING_KEYS, "training checkpoint"), path
+    data = read_checkpoint(path, TRAINING_KEYS, "training checkpoint")
+    algorithm = {**BEFORE_OPTION, **data["train_config"]}["algorithm"]
+    missing = [k for k in ALGORITHM_KEYS.get(algorithm, ()) if k not in data]
+    if missing:
+        raise PolicyLoadError(
+            f"{path} is not a psto_mj {algorithm} training checkpoint: it lacks {', '.join(missing)}"
+        )
+    return data, path
 
 
 def resume_config(data: dict[str, Any], **overrides: Any) -> TrainConfig:
@@ -52,6 +59,12 @@ def resume_config(data: dict[str, Any], **overrides: Any) -> TrainConfig:
     cfg = config_from_checkpoint(saved, **overrides)
     if cfg.actor != saved["actor"]:
         raise PolicyLoadError("the checkpoint's actor architecture differs from the configuration")
+    trained = saved.get("algorithm", BEFORE_OPTION["algorithm"])
+    if cfg.algorithm != trained:
+        raise PolicyLoadError(
+            f"the checkpoint was trained with {trained}, not {cfg.algorithm}; resume it with its own "
+            f"algorithm, or start a new run from its actor with --init"
+        )
     return cfg
 
 

@@ -19,6 +19,7 @@ from psto_mj.policies.learned import (
     DEFAULT_ACTOR_CFG,
     DEFAULT_BASELINE_CFGS,
     DEFAULT_TEACHER_CFG,
+    actor_head,
     actor_kind,
     actor_obs_groups,
     demonstrator_provenance,
@@ -29,10 +30,11 @@ from psto_mj.training.curriculum import DEFAULT_STAGES, Curriculum, Stage
 from psto_mj.validation import check_bool, check_choice, check_int, check_real, fail
 
 SCHEDULES = ("adaptive", "fixed")
-ALGORITHMS = ("ppo", "distillation")
+ALGORITHMS = ("ppo", "distillation", "sac")
 PPO_CLASS = "psto_mj.training.runner:PursuitPPO"
 """rsl-rl builds the algorithm from this ``module:class`` path."""
 DISTILLATION_CLASS = "psto_mj.training.runner:PursuitDistillation"
+SAC_CLASS = "psto_mj.training.runner:PursuitSAC"
 
 
 @dataclass(frozen=True)
@@ -41,8 +43,10 @@ class TrainConfig:
 
     preset: str = "default"
     algorithm: str = "ppo"
-    """``ppo`` (reinforcement learning of ``actor``) or ``distillation`` (DAgger: ``actor`` is the
-    student, it acts, and the frozen ``teacher_checkpoint``'s actor labels every visited state)."""
+    """``ppo`` (reinforcement learning of ``actor``), ``sac`` (rsl-rl's off-policy Soft
+    Actor-Critic, from a replay buffer; the actor needs ``head`` ``gaussian``) or
+    ``distillation`` (DAgger: ``actor`` is the student, it acts, and the frozen
+    ``teacher_checkpoint``'s actor labels every visited state)."""
     teacher_checkpoint: str = ""
     """The teacher of a distillation run: a checkpoint or slim policy file."""
     init_actor: str = ""
@@ -86,6 +90,22 @@ class TrainConfig:
     (:class:`~psto_mj.training.vecenv.PursuitVecEnv`). Off: the time limit is the terminal state
     it is (the critic observes the time; the limit pays its own penalty); on, the value of the
     last state diverges towards ``r / (1 - gamma)``, which runs before this option had."""
+    sac_updates: int = 16
+    """SAC: gradient steps per iteration (each on ``sac_batch`` replayed transitions)."""
+    sac_batch: int = 1024
+    sac_warmup: int = 10_000
+    """SAC: transitions collected before the first update (with random actions, unless the actor
+    was warm-started, initialised or resumed)."""
+    sac_buffer: int = 1_000_000
+    """SAC: replay buffer capacity in transitions (agent rows); the oldest are replaced."""
+    sac_actor_learning_rate: float | None = None
+    """SAC: the actor's learning rate (None: ``learning_rate``, which the critics and the
+    temperature use). Slower than the critics', the actor moves only once they rank its actions."""
+    sac_alpha: float = 0.01
+    """SAC: the entropy temperature it starts from (it then adapts towards ``sac_entropy_std``)."""
+    sac_entropy_std: float = 0.15
+    """SAC: the target entropy, as the standard deviation (before squashing) of a Gaussian with
+    that entropy. Lower asks for a more deterministic actor: a clone's spread is about 0.35."""
     mixed_precision: bool = False
     """bf16 autocast in the update (faster on CPUs with AMX; check the PPO ratios if you turn it on)."""
     learner_threads: int = 2
@@ -147,6 +167,22 @@ class TrainConfig:
         check_choice(owner, "schedule", self.schedule, SCHEDULES)
         check_choice(owner, "algorithm", self.algorithm, ALGORITHMS)
         check_int(owner, "gradient_length", self.gradient_length, lo=1)
+        for name in ("sac_updates", "sac_batch", "sac_buffer"):
+            check_int(owner, name, getattr(self, name), lo=1)
+        check_int(owner, "sac_warmup", self.sac_warmup, lo=0)
+        check_real(owner, "sac_alpha", self.sac_alpha, 0.0, 10.0, lo_open=True)
+        if self.sac_actor_learning_rate is not None:
+            check_real(owner, "sac_actor_learning_rate", self.sac_actor_learning_rate, 0.0, 1.0, lo_open=True)
+        check_real(owner, "sac_entropy_std", self.sac_entropy_std, 0.0, 5.0, lo_open=True)
+        if self.sac_warmup > self.sac_buffer:
+            fail(owner, "sac_warmup", f"at most sac_buffer ({self.sac_buffer})", self.sac_warmup)
+        if self.algorithm == "sac" and actor_head(self.actor) != "gaussian":
+            fail(
+                owner,
+                "actor",
+                "an actor with head 'gaussian' for SAC (--preset teacher_sac has one)",
+                self.actor,
+            )
         check_int(owner, "critic_warmup", self.critic_warmup, lo=0)
         check_int(owner, "bc_dagger", self.bc_dagger, lo=0)
         check_real(owner, "bc_kappa", self.bc_kappa, 2.0, 1000.0, lo_open=True)
@@ -168,6 +204,7 @@ class TrainConfig:
                 owner, "mini_batches", f"a divisor of num_envs x steps_per_env ({rollout})", self.mini_batches
             )
         actor_kind(self.actor)  # validates the actor's kind
+        actor_head(self.actor)
         self.curriculum()  # validates the stages
         apply_overrides(TaskConfig(), self.task)  # validates the task overrides
         if self.bc_task is not None:
@@ -221,9 +258,37 @@ class TrainConfig:
                 "student": rsl_actor_cfg(self.actor, max_speed),
                 "teacher": rsl_actor_cfg(teacher_actor, max_speed),
             }
+        # PPO's value and SAC's Q critics both read global_state through rsl-rl's MLP models.
+        common["obs_groups"] = {"actor": actor_obs_groups(self.actor), "critic": ["critic"]}
+        critic = {"hidden_dims": list(self.critic_hidden), "activation": "elu", "obs_normalization": True}
+        if self.algorithm == "sac":
+            return {
+                **common,
+                "algorithm": {
+                    "class_name": SAC_CLASS,
+                    "learner_threads": self.learner_threads,
+                    "num_updates": self.sac_updates,
+                    "batch_size": self.sac_batch,
+                    "num_warmup_transitions": self.sac_warmup,
+                    "replay_buffer_capacity": self.sac_buffer,
+                    "init_alpha": self.sac_alpha,
+                    "target_entropy_std": self.sac_entropy_std,
+                    "gamma": self.gamma,
+                    "actor_learning_rate": (
+                        self.learning_rate
+                        if self.sac_actor_learning_rate is None
+                        else self.sac_actor_learning_rate
+                    ),
+                    "critic_learning_rate": self.learning_rate,
+                    "alpha_learning_rate": self.learning_rate,
+                    "max_grad_norm": self.max_grad_norm,
+                    "use_mixed_precision": self.mixed_precision,
+                },
+                "actor": rsl_actor_cfg(self.actor, max_speed),
+                "critic": {"class_name": "QMLPModel", **critic},
+            }
         return {
             **common,
-            "obs_groups": {"actor": actor_obs_groups(self.actor), "critic": ["critic"]},
             "algorithm": {
                 "class_name": PPO_CLASS,
                 "learner_threads": self.learner_threads,
@@ -242,13 +307,39 @@ class TrainConfig:
                 "use_mixed_precision": self.mixed_precision,
             },
             "actor": rsl_actor_cfg(self.actor, max_speed),
-            "critic": {
-                "class_name": "MLPModel",
-                "hidden_dims": list(self.critic_hidden),
-                "activation": "elu",
-                "obs_normalization": True,
-            },
+            "critic": {"class_name": "MLPModel", **critic},
         }
+
+
+_TEACHER: dict[str, Any] = {
+    "num_envs": 96,
+    "iterations": 3000,
+    "epochs": 5,
+    "entropy_coef": 0.005,
+    # The adaptive rate climbs to 3e-3 within 20 iterations and undoes the warm start (measured).
+    "schedule": "fixed",
+    "learning_rate": 3e-4,
+    "actor": DEFAULT_TEACHER_CFG,
+    # A collision must cost more than the time penalty of a whole episode and the timeout
+    # (0.1 x 300 + 5 = 35): at -20, crashing early paid once the evader was too fast to catch,
+    # and in stage 6 (to 2.0 m/s) the collision rate rose to 30-60 % (measured).
+    "task": {"perception": False, "randomization": {"enabled": True}, "reward": {"collision": -40.0}},
+    "bc_task": {"perception": True, "randomization": {"enabled": True}},
+    "window": 300,
+    "min_episodes": 300,
+}
+"""The privileged-state teacher on PPO: an entity-set MLP on global_state in worlds without LiDAR
+or PSTO (4-5x cheaper to simulate), through the whole curriculum (2.0 m/s, teams 2 -> 3 -> 4)."""
+
+_TEACHER_SAC: dict[str, Any] = {
+    **_TEACHER,
+    "algorithm": "sac",
+    "actor": {**DEFAULT_TEACHER_CFG, "head": "gaussian"},
+    # The warm start's clone acts from the first step; its critic is a Q ensemble that the clone's
+    # demonstrations do not fit, so the actor waits while the critics learn from the replay.
+    "critic_warmup": 20,
+}
+"""The teacher's preset on rsl-rl's SAC: the same worlds, curriculum, rewards and warm start."""
 
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -268,25 +359,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     # Learns on a laptop CPU in hours (see README for its curve).
     "default": {},
-    # The privileged-state teacher: an entity-set MLP on global_state in worlds without LiDAR or
-    # PSTO (4-5x cheaper to simulate), through the whole curriculum (2.0 m/s, teams 2 -> 3 -> 4).
-    "teacher": {
-        "num_envs": 96,
-        "iterations": 3000,
-        "epochs": 5,
-        "entropy_coef": 0.005,
-        # The adaptive rate climbs to 3e-3 within 20 iterations and undoes the warm start (measured).
-        "schedule": "fixed",
-        "learning_rate": 3e-4,
-        "actor": DEFAULT_TEACHER_CFG,
-        # A collision must cost more than the time penalty of a whole episode and the timeout
-        # (0.1 x 300 + 5 = 35): at -20, crashing early paid once the evader was too fast to catch,
-        # and in stage 6 (to 2.0 m/s) the collision rate rose to 30-60 % (measured).
-        "task": {"perception": False, "randomization": {"enabled": True}, "reward": {"collision": -40.0}},
-        "bc_task": {"perception": True, "randomization": {"enabled": True}},
-        "window": 300,
-        "min_episodes": 300,
-    },
+    # The privileged-state teacher, on PPO or on SAC.
+    "teacher": _TEACHER,
+    "teacher_sac": _TEACHER_SAC,
     # The PSTO student distilled from a teacher (--teacher PATH) with DAgger in the full simulation
     # (LiDAR, link, PSTO, domain randomisation), through the same curriculum.
     "student": {

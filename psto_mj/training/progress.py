@@ -74,9 +74,12 @@ def progress_row(
     rollout_samples: int,
     loss: dict[str, float],
     learning_rate: float,
+    stats: dict[str, float] | None = None,
 ) -> dict[str, Any]:
     """One progress.csv row: ``outcomes`` of the episodes that ended in this iteration, ``returns``
-    of the last episodes (the moving average), ``collect``/``learn`` seconds."""
+    of the last episodes (the moving average), ``collect``/``learn`` seconds; ``loss`` and
+    ``stats`` as rsl-rl's update returned them."""
+    stats = stats or {}
     n = len(outcomes)
     returns = list(returns)
     return {
@@ -92,9 +95,13 @@ def progress_row(
         "collect_s": round(collect, 3),
         "learn_s": round(learn, 3),
         "samples_per_s": rollout_samples / max(collect + learn, 1e-9),
-        "value_loss": loss.get("value", float("nan")),
-        # rsl-rl 6 reports the entropy *loss* (-entropy); the column keeps the entropy itself.
-        "entropy": -loss.get("entropy", float("nan")),
+        # PPO's value loss; SAC's critic loss (its Q ensemble's, categorical by default).
+        "value_loss": loss.get("value", loss.get("critic", float("nan"))),
+        # rsl-rl 6's PPO reports the entropy *loss* (-entropy), its SAC the sampled entropy as a
+        # statistic; the column keeps the entropy itself.
+        "entropy": -loss["entropy"]
+        if "entropy" in loss
+        else stats.get("Model/mean_policy_entropy", float("nan")),
         # Distillation: mean squared student-teacher action error of the update (m/s)^2.
         "behavior_loss": loss.get("behavior", float("nan")),
         "learning_rate": learning_rate,

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from rsl_rl.algorithms import PPO, Distillation
+from rsl_rl.algorithms import PPO, SAC, Distillation
 from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
 from psto_mj.policies.compat import library_mismatch, raised_in
@@ -88,6 +88,31 @@ class PursuitPPO(_LearnerThreads, PPO):
             return super().update()
         finally:
             self.actor.requires_grad_(True)
+
+
+class PursuitSAC(_LearnerThreads, SAC):
+    """rsl-rl's SAC with the thread policy of :class:`_LearnerThreads`; while ``freeze_actor`` is
+    set, an update trains the critics (and the temperature) alone.
+
+    SAC's actor step switches the critics' gradients off and on itself, so the actor is held by
+    its optimiser's learning rate instead: Adam's step at rate 0 leaves every weight exactly as it
+    was.
+    """
+
+    freeze_actor = False
+
+    def update(self) -> tuple[dict[str, float], dict[str, float]]:
+        if not self.freeze_actor:
+            return super().update()
+        groups = self.actor_optimizer.param_groups
+        rates = [group["lr"] for group in groups]
+        for group in groups:
+            group["lr"] = 0.0
+        try:
+            return super().update()
+        finally:
+            for group, rate in zip(groups, rates):
+                group["lr"] = rate
 
 
 class PursuitDistillation(_LearnerThreads, Distillation):
@@ -261,7 +286,9 @@ class TrainingRun:
         self._progress: ProgressLog | None = None
         if resume is not None:
             load_into(self.runner.alg, resume)
-            if cfg.schedule == "fixed":  # the loaded optimiser carries the adaptive schedule's last rate
+            if (
+                cfg.schedule == "fixed" and cfg.algorithm != "sac"
+            ):  # the loaded optimiser carries the adaptive schedule's last rate
                 for group in self.runner.alg.optimizer.param_groups:
                     group["lr"] = cfg.learning_rate
                 self.runner.alg.learning_rate = cfg.learning_rate
@@ -286,6 +313,10 @@ class TrainingRun:
                     self.warm_start(demonstrate=False, rows=rows)
             elif warm:
                 self.warm_start(rows=rows)
+            if isinstance(self.runner.alg, SAC) and (init is not None or warm):
+                # rsl-rl's SAC explores with uniform actions until an actor is loaded through it.
+                actor = self.runner.alg.get_policy().state_dict()
+                self.runner.alg.load({"actor_state_dict": actor}, {"actor": True}, strict=True)
 
     def _demonstrator(self) -> dict[str, Any] | None:
         """A warm start that clones a policy file makes that policy the run's teacher."""
@@ -443,6 +474,7 @@ class TrainingRun:
             rollout_samples=rollout,
             loss=loss,
             learning_rate=self.runner.alg.learning_rate,
+            stats=stats,
         )
         if self._progress is not None:
             self._progress.write(row)
@@ -456,8 +488,8 @@ class TrainingRun:
         )
 
     def _hold_actor(self, next_iteration: int) -> None:
-        """Freeze the actor for the next PPO update while the critic warms up (``critic_warmup``)."""
-        if isinstance(self.runner.alg, PursuitPPO):
+        """Freeze the actor for the next update while the critic warms up (``critic_warmup``)."""
+        if isinstance(self.runner.alg, (PursuitPPO, PursuitSAC)):
             self.runner.alg.freeze_actor = next_iteration < self.cfg.critic_warmup
 
     def close(self) -> None:

@@ -204,6 +204,7 @@ class PursuitVecEnv(VecEnv):
         parts = [r[0] for r in results]
         finished = [ep for r in results for ep in r[1]]
         obs = self._to_tensordict(parts)
+        final_obs = self._final_obs(parts, obs)
         per_row = lambda key: np.repeat(np.concatenate([p[key] for p in parts]), n)  # noqa: E731
         rewards = torch.from_numpy(per_row("reward").astype(np.float32))
         dones = torch.from_numpy(per_row("done"))
@@ -216,6 +217,8 @@ class PursuitVecEnv(VecEnv):
         self.episode_length_buf += 1
         self.episode_length_buf[dones] = 0
         extras: dict[str, Any] = {"time_outs": time_outs, "log": self._episode_log(finished)}
+        if final_obs is not None:
+            extras["final_obs"] = final_obs
         if restarted:
             extras["log"]["Workers/restarts"] = torch.tensor([float(self.restarts)])
         self._finished += finished
@@ -232,8 +235,26 @@ class PursuitVecEnv(VecEnv):
                 dones = torch.ones(self.num_envs, dtype=torch.bool)
                 time_outs = torch.ones(self.num_envs, dtype=torch.bool)
                 extras["time_outs"] = time_outs
+                # Every row ended on what this step showed it (its finished worlds: their last one).
+                extras["final_obs"] = final_obs if final_obs is not None else self._to_tensordict(parts)
         self._obs = obs
         return obs, rewards, dones.to(torch.long), extras
+
+    def _final_obs(self, parts: list[dict[str, np.ndarray]], obs: TensorDict) -> TensorDict | None:
+        """``obs`` with the rows of worlds that finished this step showing the observation they
+        ended on (rsl-rl's ``extras["final_obs"]``, what SAC bootstraps from), or None when no world
+        finished. A restarted worker's rows keep their new worlds' observations."""
+        if not any("final" in part for part in parts):
+            return None
+        final, first, n = obs.clone(), 0, self.team
+        for part in parts:
+            ended = np.flatnonzero(part["done"])
+            if "final" in part:
+                rows = torch.from_numpy(((first + ended)[:, None] * n + np.arange(n)).ravel())
+                for group in GROUP_KEYS:
+                    final[group][rows] = torch.from_numpy(part["final"][group])
+            first += len(part["done"])
+        return final
 
     def pop_finished(self) -> list[dict]:
         """The episodes that ended since the last call (outcome, steps, return, reward terms)."""

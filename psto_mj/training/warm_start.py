@@ -204,13 +204,20 @@ def clone(
     seed: int = 0,
     progress: bool = True,
 ) -> dict[str, float]:
-    """Fit rsl-rl PPO's actor (mean action) and critic (returns) to the demonstrations."""
+    """Fit rsl-rl's actor (mean action) and, for PPO, its critic (returns) to the demonstrations.
+
+    A Beta head (PPO) is also held near concentration ``kappa``; a squashed Gaussian's spread
+    (SAC) is left to SAC's temperature, and SAC's Q critics are not fitted: the returns of the
+    demonstrations value states, not actions.
+    """
+    from rsl_rl.modules.distribution import BetaDistribution
     from tensordict import TensorDict
     from tqdm import tqdm
 
-    actor, critic = alg.actor, alg.critic
-    v_max = actor.distribution.action_range[1]
-    params = list(actor.parameters()) + list(critic.parameters())
+    actor, critic = alg.actor, getattr(alg, "critic", None)
+    beta = isinstance(actor.distribution, BetaDistribution)
+    v_max = float(actor.distribution.range_scale.max()) if not beta else actor.distribution.action_range[1]
+    params = list(actor.parameters()) + ([] if critic is None else list(critic.parameters()))
     opt = torch.optim.Adam(params, lr=lr)
     n = len(demos)
     gen = torch.Generator().manual_seed(seed)
@@ -218,7 +225,9 @@ def clone(
     proprio, crit = torch.from_numpy(demos.proprio), torch.from_numpy(demos.critic)
     intent = torch.from_numpy(demos.intent)
     target, returns = torch.from_numpy(demos.action), torch.from_numpy(demos.returns)
-    critic.update_normalization(TensorDict({"critic": crit}, batch_size=[n]))
+    if critic is not None:
+        critic.update_normalization(TensorDict({"critic": crit}, batch_size=[n]))
+    zero = torch.zeros(())
     stats: dict[str, float] = {}
     for epoch in tqdm(range(epochs), desc="clone", disable=not progress):
         perm = torch.randperm(n, generator=gen)
@@ -234,12 +243,14 @@ def clone(
                 },
                 batch_size=[len(idx)],
             )
-            actor(obs, stochastic_output=True)  # updates the distribution's alpha, beta
-            alpha, beta = actor.output_distribution_params
+            actor(obs, stochastic_output=True)  # updates the distribution's parameters
             mean = actor.output_mean
             action_loss = ((mean - target[idx]) / v_max).pow(2).mean()
-            kappa_loss = (torch.log(alpha + beta) - np.log(kappa)).pow(2).mean()
-            value_loss = (critic(obs).squeeze(-1) - returns[idx]).pow(2).mean()
+            kappa_loss = zero
+            if beta:
+                a, b = actor.output_distribution_params
+                kappa_loss = (torch.log(a + b) - np.log(kappa)).pow(2).mean()
+            value_loss = zero if critic is None else (critic(obs).squeeze(-1) - returns[idx]).pow(2).mean()
             loss = action_loss + 0.1 * kappa_loss + 0.01 * value_loss
             opt.zero_grad()
             loss.backward()

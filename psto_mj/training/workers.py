@@ -68,7 +68,7 @@ class Worlds:
         rewards = np.zeros(len(self.envs), np.float32)
         dones = np.zeros(len(self.envs), bool)
         timeouts = np.zeros(len(self.envs), bool)
-        finished = []
+        finished, last = [], []
         for i, env in enumerate(self.envs):
             ts = env.step(actions[i * n : (i + 1) * n])
             rewards[i] = ts.reward
@@ -87,10 +87,13 @@ class Worlds:
                     }
                 )
                 self.returns[i] = 0.0
+                last.append(ts)
                 ts = self._reset(i, stage)
             self.timesteps[i] = ts
         out = self._stack(self.timesteps)
         out.update(reward=rewards, done=dones, timeout=timeouts)
+        if last:  # what the finished worlds ended on, in world order (off-policy learners bootstrap from it)
+            out["final"] = self._stack(last)
         return out, finished
 
     @staticmethod

@@ -166,7 +166,7 @@ def test_bad_inputs_get_clear_errors(tmp_path):
     from psto_mj.policies.learned import shipped_policy_path
 
     with pytest.raises(
-        PolicyLoadError, match="not a psto_mj training checkpoint: it lacks optimizer_state_dict"
+        PolicyLoadError, match="not a psto_mj training checkpoint: it lacks curriculum, train_config"
     ):
         load_checkpoint(shipped_policy_path())
 
