@@ -337,7 +337,14 @@ _TEACHER_SAC: dict[str, Any] = {
     "actor": {**DEFAULT_TEACHER_CFG, "head": "gaussian"},
     # The warm start's clone acts from the first step; its critic is a Q ensemble that the clone's
     # demonstrations do not fit, so the actor waits while the critics learn from the replay.
-    "critic_warmup": 20,
+    "critic_warmup": 60,
+    "sac_updates": 32,
+    # With rsl-rl's defaults (all rates 3e-4, temperature 0.01, target spread 0.15) the released
+    # clone chased entropy, its critics not yet ranking actions, and fell from 64 % to 15 %
+    # captures in 19 iterations; a slower actor and a colder, lower target kept it (measured).
+    "sac_actor_learning_rate": 3e-5,
+    "sac_alpha": 1e-3,
+    "sac_entropy_std": 0.1,
 }
 """The teacher's preset on rsl-rl's SAC: the same worlds, curriculum, rewards and warm start."""
 
