@@ -1,6 +1,8 @@
-"""A training run on rsl-rl: the PPO and runner subclasses, :class:`TrainingRun` and :func:`train`.
+"""A training run on rsl-rl: the PPO, SAC, distillation and runner subclasses, :class:`TrainingRun`
+and :func:`train`.
 
-The loop is rsl-rl's own ``OnPolicyRunner.learn``. :class:`PursuitRunner` writes psto_mj
+The loop is rsl-rl's own ``OnPolicyRunner.learn`` (its ``OffPolicyRunner`` for SAC adds nothing
+to it, so :class:`PursuitRunner` serves both). :class:`PursuitRunner` writes psto_mj
 checkpoints (``latest.pt`` after every iteration, ``model_<N>.pt`` every ``save_interval``, both
 atomically), :class:`PursuitPPO` runs the rollout on one torch thread and the update on
 ``learner_threads``, and rsl-rl's per-iteration callback writes progress.csv and the progress bar.
@@ -286,9 +288,8 @@ class TrainingRun:
         self._progress: ProgressLog | None = None
         if resume is not None:
             load_into(self.runner.alg, resume)
-            if (
-                cfg.schedule == "fixed" and cfg.algorithm != "sac"
-            ):  # the loaded optimiser carries the adaptive schedule's last rate
+            # A PPO or distillation optimiser carries the adaptive schedule's last rate (SAC has none).
+            if cfg.schedule == "fixed" and cfg.algorithm != "sac":
                 for group in self.runner.alg.optimizer.param_groups:
                     group["lr"] = cfg.learning_rate
                 self.runner.alg.learning_rate = cfg.learning_rate
