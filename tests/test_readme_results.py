@@ -64,6 +64,20 @@ STUDENT_TABLE_II = (
     "psto=results/table2_student/results.csv",
     "teacher=results/table2_teacher_dagger/results.csv",
 )
+KEEP_TEAMS_TABLE_II = (
+    "keep teams=results/table2_student_keep_teams/results.csv",
+    "psto=results/table2_student/results.csv",
+    "teacher=results/table2_teacher_tuned/results.csv",
+)
+KEEP_TEAMS_2V1 = (
+    "keep teams=results/student_keep_teams_2v1/results.csv",
+    "psto=results/student_2v1/results.csv",
+)
+KEEP_MIX_TABLE_II = (
+    "keep mix=results/table2_student_keep_mix/results.csv",
+    "keep teams=results/table2_student_keep_teams/results.csv",
+    "psto=results/table2_student/results.csv",
+)
 
 
 def table(*args: str) -> str:
@@ -144,6 +158,9 @@ def test_readme_cause_study_is_the_committed_attribution():
         (TUNED_TEACHER_TABLE_II, 9),
         (CIRC_STUDENT_2V1, 20),
         (CIRC_STUDENT_TABLE_II, 9),
+        (KEEP_TEAMS_TABLE_II, 9),
+        (KEEP_TEAMS_2V1, 20),
+        (KEEP_MIX_TABLE_II, 9),
     ],
     ids=[
         "2v1",
@@ -157,6 +174,9 @@ def test_readme_cause_study_is_the_committed_attribution():
         "tuned-teacher-table-ii",
         "circ-student-2v1",
         "circ-student-table-ii",
+        "keep-teams-table-ii",
+        "keep-teams-2v1",
+        "keep-mix-table-ii",
     ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):
