@@ -25,7 +25,16 @@ from psto_mj.policies.base import Controller, PursuerView, pursuer_views, world_
 from psto_mj.tasks.config import TaskConfig
 from psto_mj.validation import check_choice, check_positive, check_real
 
-_MAY_BE_ZERO = ("c_v", "c_f", "c_inter", "spacing_offset", "wall_start", "body_radius", "circulation")
+_MAY_BE_ZERO = (
+    "c_v",
+    "c_f",
+    "c_inter",
+    "spacing_offset",
+    "wall_start",
+    "body_radius",
+    "circulation",
+    "temperature",
+)
 """Weights and offsets that may be 0 (the term or offset switched off)."""
 
 
@@ -321,21 +330,29 @@ def params_from_flat(name: str, values: dict[str, Any]) -> Any:
         )
     default = PARAMS[name]()
     allowed = flat_params(default)
-    nested: dict[str, dict[str, float]] = {}
-    top: dict[str, float] = {}
+    checked: dict[str, float] = {}
     for key, value in values.items():
         if key not in allowed:
             raise ValueError(f"{name} has no parameter {key!r}; its parameters: {', '.join(allowed)}")
         if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value):
             raise ValueError(f"{name} parameter {key} must be a finite number, got {value!r}")
+        checked[key] = float(value)
+    return _with_flat(default, checked)
+
+
+def _with_flat(params: Any, values: dict[str, float]) -> Any:
+    """``params`` with the dotted ``values`` put in, nested dataclasses at any depth."""
+    nested: dict[str, dict[str, float]] = {}
+    top: dict[str, Any] = {}
+    for key, value in values.items():
         outer, _, inner = key.partition(".")
         if inner:
-            nested.setdefault(outer, {})[inner] = float(value)
+            nested.setdefault(outer, {})[inner] = value
         else:
-            top[key] = float(value)
+            top[key] = int(value) if isinstance(getattr(params, key), int) else value
     for outer, fields in nested.items():
-        top[outer] = dataclasses.replace(getattr(default, outer), **fields)  # type: ignore[assignment]
-    return dataclasses.replace(default, **top)
+        top[outer] = _with_flat(getattr(params, outer), fields)
+    return dataclasses.replace(params, **top)
 
 
 def tuned_params(name: str, source: str | Path = TUNED_NAME) -> dict[str, float]:
@@ -406,6 +423,11 @@ from psto_mj.policies.pincer import PincerParams, PincerPursuer  # noqa: E402
 HEURISTICS["pincer"] = PincerPursuer
 PARAMS["pincer"] = PincerParams
 
+from psto_mj.policies.lookahead import LookaheadParams, LookaheadPincer  # noqa: E402
+
+HEURISTICS["lookahead"] = LookaheadPincer
+PARAMS["lookahead"] = LookaheadParams
+
 
 __all__ = [
     "HEURISTICS",
@@ -414,6 +436,7 @@ __all__ = [
     "AngelaniPursuer",
     "HoverController",
     "JanosovPursuer",
+    "LookaheadPincer",
     "PincerPursuer",
     "flat_params",
     "is_heuristic",

@@ -96,9 +96,127 @@ def intercept(path: np.ndarray, pos: np.ndarray, speed: float, reach: float) -> 
     """The first point of ``path`` (one per :data:`STEP`) that a pursuer at ``pos`` flying at
     ``speed`` gets within ``reach`` of no later than the evader, and when (s); the path's last
     point and ``inf`` when none is."""
-    t = (np.arange(len(path)) + 1) * STEP
-    ok = np.flatnonzero(np.linalg.norm(path - pos, axis=1) - reach <= speed * t)
-    return (path[ok[0]], float(t[ok[0]])) if len(ok) else (path[-1], np.inf)
+    x, y, t = _intercept(
+        np.ascontiguousarray(path, dtype=np.float64), float(pos[0]), float(pos[1]), speed, reach
+    )
+    return np.array([x, y]), t
+
+
+@numba.njit(cache=True)
+def _intercept(path: np.ndarray, px: float, py: float, speed: float, reach: float):
+    for k in range(path.shape[0]):
+        t = (k + 1) * STEP
+        if math.hypot(path[k, 0] - px, path[k, 1] - py) - reach <= speed * t:
+            return path[k, 0], path[k, 1], t
+    return path[-1, 0], path[-1, 1], np.inf
+
+
+@numba.njit(cache=True)
+def _path(x: float, y: float, hx: float, hy: float, speed: float, radius: float, steps: int) -> np.ndarray:
+    norm = math.hypot(hx, hy)
+    if norm <= 1e-9:
+        return _slide(x, y, 0.0, 0.0, radius, steps)
+    return _slide(x, y, hx / norm * speed, hy / norm * speed, radius, steps)
+
+
+# Indices of the parameter vector the kernels read (:func:`pincer_vector`).
+_HORIZON, _REACH, _WALL_OFFSET, _MIN_SPEED, _SPACING, _SPACING_GAIN, _REP_GAIN, _CIRCULATION = range(8)
+
+
+def pincer_vector(p: PincerParams) -> np.ndarray:
+    """The parameters as the float vector :func:`pincer_targets` and :func:`pincer_velocity` read."""
+    return np.array(
+        [
+            p.horizon,
+            p.reach,
+            p.wall_offset,
+            p.min_speed,
+            p.spacing,
+            p.spacing_gain,
+            p.repulsion_gain,
+            p.circulation,
+        ]
+    )
+
+
+@numba.njit(cache=True)
+def pincer_targets(
+    team: np.ndarray,
+    ev_pos: np.ndarray,
+    ev_vel: np.ndarray,
+    prm: np.ndarray,
+    arena_radius: float,
+    vp: float,
+    evader_speed: float,
+) -> np.ndarray:
+    """Where each pursuer of ``team`` (N, 2) flies, (N, 2): its role is its rank among the team's
+    intercept times on the evader's predicted path (the one that reaches it first blocks, the
+    next covers the way back, the others chase)."""
+    n = team.shape[0]
+    steps = int(round(prm[_HORIZON] / STEP))
+    radius = arena_radius - prm[_WALL_OFFSET]
+    speed = max(math.hypot(ev_vel[0], ev_vel[1]), prm[_MIN_SPEED] * evader_speed, 0.1)
+    hx, hy = ev_vel[0], ev_vel[1]
+    if math.hypot(hx, hy) < 0.1:  # standing: it will flee from the team
+        hx, hy = ev_pos[0] - team[:, 0].mean(), ev_pos[1] - team[:, 1].mean()
+    forward = _path(ev_pos[0], ev_pos[1], hx, hy, speed, radius, steps)
+    reach = prm[_REACH]
+    hit = np.empty((n, 2))
+    t = np.empty(n)
+    d = np.empty(n)
+    for j in range(n):
+        hit[j, 0], hit[j, 1], t[j] = _intercept(forward, team[j, 0], team[j, 1], vp, reach)
+        d[j] = math.hypot(forward[-1, 0] - team[j, 0], forward[-1, 1] - team[j, 1])
+    out = np.empty((n, 2))
+    back = np.empty((0, 2))
+    for j in range(n):
+        # Rank by intercept time, ties (no intercept within the horizon) by distance to the
+        # path's end: every pursuer orders the team the same way from its own view.
+        rank = 0
+        for q in range(n):
+            if q != j and (t[q] < t[j] or (t[q] == t[j] and d[q] < d[j])):
+                rank += 1
+        if rank == 0:
+            out[j] = hit[j]
+        elif rank == 1:
+            if back.shape[0] == 0:
+                back = _path(ev_pos[0], ev_pos[1], -hx, -hy, speed, radius, steps)
+            out[j, 0], out[j, 1], _ = _intercept(back, team[j, 0], team[j, 1], vp, reach)
+        else:
+            out[j, 0], out[j, 1] = ev_pos[0], ev_pos[1]
+    return out
+
+
+@numba.njit(cache=True)
+def pincer_velocity(
+    team: np.ndarray, target: np.ndarray, rep: np.ndarray, prm: np.ndarray, vp: float
+) -> np.ndarray:
+    """World-frame command (2,) of pursuer ``team[0]``, before the speed clip: towards ``target``
+    at ``vp``, plus the obstacle and wall repulsion ``rep``, the turn round an obstacle in the way
+    and the push off teammates."""
+    to = target - team[0]
+    dist = max(math.hypot(to[0], to[1]), 1e-6)
+    v = to / dist * vp + prm[_REP_GAIN] * vp * rep
+    if prm[_CIRCULATION] > 0.0:
+        # A repulsion straight against the target cancels the attraction and leaves the pursuer
+        # hovering behind the obstacle (the potential field's local minimum); turning the
+        # opposing part by 90 deg slides it round the obstacle instead.
+        against = -(rep[0] * to[0] + rep[1] * to[1]) / dist
+        if against > 0.0:
+            v = v + prm[_CIRCULATION] * vp * against * tangent(rep, to)
+    spacing = prm[_SPACING]
+    for j in range(1, team.shape[0]):
+        ax, ay = team[0, 0] - team[j, 0], team[0, 1] - team[j, 1]
+        d = math.hypot(ax, ay)
+        if d < spacing:
+            push = prm[_SPACING_GAIN] * vp * (spacing - d) / spacing / max(d, 1e-6)
+            v[0] += push * ax
+            v[1] += push * ay
+    return v
+
+
+def _team(view: PursuerView) -> np.ndarray:
+    return np.ascontiguousarray(np.vstack([view.pos[None], view.mates_pos]), dtype=np.float64)
 
 
 class PincerPursuer(_Heuristic):
@@ -108,48 +226,23 @@ class PincerPursuer(_Heuristic):
 
     def __init__(self, params: PincerParams | None = None) -> None:
         self.params = params or PincerParams()
+        self._prm = pincer_vector(self.params)
 
     def target(self, view: PursuerView) -> np.ndarray:
         """Where this pursuer flies: its role is its rank among the team's intercept times."""
-        p, cfg = self.params, self.config
-        steps = int(round(p.horizon / STEP))
-        radius = cfg.arena.radius - p.wall_offset
-        speed = max(float(np.linalg.norm(view.evader_vel)), p.min_speed * cfg.evader_speed, 0.1)
-        team = np.vstack([view.pos[None], view.mates_pos])
-        heading = view.evader_vel
-        if np.linalg.norm(heading) < 0.1:  # standing: it will flee from the team
-            heading = view.evader_pos - team.mean(axis=0)
-        forward = slide_path(view.evader_pos, heading, speed, radius, steps)
-        vp = cfg.pursuer_max_speed
-        hits = [intercept(forward, q, vp, p.reach) for q in team]
-        # Rank by intercept time, ties (no intercept within the horizon) by distance to the
-        # path's end: every pursuer orders the team the same way from its own view.
-        keys = [(t, float(np.linalg.norm(forward[-1] - q))) for (_, t), q in zip(hits, team, strict=True)]
-        rank = sorted(range(len(team)), key=keys.__getitem__).index(0)
-        if rank == 0:
-            return hits[0][0]
-        if rank == 1:
-            back = slide_path(view.evader_pos, -heading, speed, radius, steps)
-            return intercept(back, view.pos, vp, p.reach)[0]
-        return view.evader_pos
+        cfg = self.config
+        return pincer_targets(
+            _team(view),
+            np.asarray(view.evader_pos, dtype=np.float64),
+            np.asarray(view.evader_vel, dtype=np.float64),
+            self._prm,
+            cfg.arena.radius,
+            cfg.pursuer_max_speed,
+            cfg.evader_speed,
+        )[0]
 
     def velocity(self, i: int, view: PursuerView) -> np.ndarray:
-        p, vp = self.params, self.config.pursuer_max_speed
-        to = self.target(view) - view.pos
-        dist = max(float(np.linalg.norm(to)), 1e-6)
-        v = to / dist * vp
-        rep, _ = obstacle_repulsion(view, self.config.arena.radius, p.repulsion)
-        v = v + p.repulsion_gain * vp * rep
-        if p.circulation > 0.0:
-            # A repulsion straight against the target cancels the attraction and leaves the
-            # pursuer hovering behind the obstacle (the potential field's local minimum); turning
-            # the opposing part by 90 deg slides it round the obstacle instead.
-            against = -float(rep @ to) / dist
-            if against > 0.0:
-                v = v + p.circulation * vp * against * tangent(rep, to)
-        for mate in view.mates_pos:
-            away = view.pos - mate
-            d = float(np.linalg.norm(away))
-            if d < p.spacing:
-                v = v + p.spacing_gain * vp * (p.spacing - d) / p.spacing * away / max(d, 1e-6)
-        return v
+        cfg = self.config
+        rep, _ = obstacle_repulsion(view, cfg.arena.radius, self.params.repulsion)
+        target = np.asarray(self.target(view), dtype=np.float64)
+        return pincer_velocity(_team(view), target, rep, self._prm, cfg.pursuer_max_speed)

@@ -204,6 +204,12 @@ class APFEvader:
     def speed(self) -> float:
         return float(self._prm[0])
 
+    @property
+    def kernel_params(self) -> np.ndarray:
+        """A copy of the parameter vector the decision kernel reads (for models of the evader
+        that run the kernel themselves)."""
+        return self._prm.copy()
+
     def set_conditions(self, speed: float, capture_radius: float) -> None:
         """Change the evader's speed and the capture radius it plans against (next decision on)."""
         self._prm[0], self._prm[3] = float(speed), float(capture_radius)

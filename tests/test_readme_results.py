@@ -78,6 +78,16 @@ KEEP_MIX_TABLE_II = (
     "keep teams=results/table2_student_keep_teams/results.csv",
     "psto=results/table2_student/results.csv",
 )
+LOOKAHEAD_TABLE_II = (
+    "lookahead=results/table2_lookahead/results.csv",
+    "tuned pincer=results/table2_pincer_tuned/results.csv",
+    "teacher=results/table2_teacher_tuned/results.csv",
+)
+LOOKAHEAD_2V1 = (
+    "lookahead=results/lookahead_2v1/results.csv",
+    "tuned pincer=results/pincer_tuned_2v1/results.csv",
+    "teacher=results/teacher_tuned_2v1/results.csv",
+)
 
 
 def table(*args: str) -> str:
@@ -161,6 +171,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         (KEEP_TEAMS_TABLE_II, 9),
         (KEEP_TEAMS_2V1, 20),
         (KEEP_MIX_TABLE_II, 9),
+        (LOOKAHEAD_TABLE_II, 9),
+        (LOOKAHEAD_2V1, 20),
     ],
     ids=[
         "2v1",
@@ -177,6 +189,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         "keep-teams-table-ii",
         "keep-teams-2v1",
         "keep-mix-table-ii",
+        "lookahead-table-ii",
+        "lookahead-2v1",
     ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):

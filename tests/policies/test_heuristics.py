@@ -172,7 +172,7 @@ def test_hover_returns_zeros():
     np.testing.assert_array_equal(c.act(observation([(0.0, 0.0), (1.0, 0.0)], (3.0, 0.0))), 0.0)
 
 
-@pytest.mark.parametrize("name", ["apf", "angelani", "janosov", "pincer"])
+@pytest.mark.parametrize("name", ["apf", "angelani", "janosov", "pincer", "lookahead"])
 def test_heuristics_close_on_a_slow_evader_in_a_real_episode(name, closest_approach):
     d0, closest, outcome = closest_approach(make_controller(name), steps=60)
     assert outcome in ("running", "capture")
