@@ -6,9 +6,11 @@ pincer (:mod:`psto_mj.policies.pincer`). The evader is simulated by its own kern
 (:func:`psto_mj.tasks.evader._evader_kernel`) on the true obstacle boxes, with the collision
 guard wherever the task has one, and every drone's velocity follows its command with the
 first-order lag measured on the simulator. The heading whose rollout captures soonest wins; the
-pincer's own command is kept unless another is at least ``margin`` steps better, so the team is
-never predicted to do worse than the pincer. Pursuers choose one after another, each against the
-choices already made (multi-agent rollout), which keeps the cost linear in the team size.
+pincer's own command is kept unless another captures at least ``margin`` seconds sooner, so the
+team is never predicted to do worse than the pincer. Pursuers choose one after another, each
+against the choices already made (multi-agent rollout), which keeps the cost linear in the team
+size. The team's plan is made once a step from every pursuer's own state and the evader's
+estimate, what each of them could compute from what the link shares.
 
 It is privileged: it reads the obstacle boxes from the task's global state and knows the
 evader's policy. It is a demonstrator for the privileged teacher, not an on-board heuristic.
@@ -27,7 +29,14 @@ from psto_mj.control.guard import _guard_kernel
 from psto_mj.models.constants import airframe
 from psto_mj.policies.base import obstacle_centres, pursuer_views, world_to_heading
 from psto_mj.policies.heuristics import _check_params, _Heuristic
-from psto_mj.policies.pincer import PincerParams, pincer_targets, pincer_vector, pincer_velocity
+from psto_mj.policies.pincer import (
+    PincerParams,
+    PincerPursuer,
+    pincer_targets,
+    pincer_vector,
+    pincer_velocity,
+)
+from psto_mj.tasks.config import TaskConfig
 from psto_mj.tasks.evader import APFEvader, _evader_kernel
 
 PURSUER_LAG = 0.156
@@ -199,14 +208,12 @@ class LookaheadPincer(_Heuristic):
 
     def __init__(self, params: LookaheadParams | None = None) -> None:
         self.params = params or LookaheadParams()
-        from psto_mj.policies.pincer import PincerPursuer
-
         self._pincer = PincerPursuer(self.params.pincer)
         self._prm = pincer_vector(self.params.pincer)
         angles = 2.0 * np.pi * np.arange(self.params.headings) / self.params.headings
         self._headings = np.stack([np.cos(angles), np.sin(angles)], axis=1)
 
-    def reset(self, config) -> None:
+    def reset(self, config: TaskConfig) -> None:
         super().reset(config)
         self._pincer.reset(config)
         c, p, rep = config, self.params, self.params.pincer.repulsion
