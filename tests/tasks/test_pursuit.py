@@ -199,6 +199,6 @@ def test_bad_configuration_names_value_and_range(kwargs, message):
 
 
 def test_unknown_controller_lists_the_choices():
-    names = "angelani, apf, hover, janosov, pincer, psto"
+    names = "angelani, apf, hover, janosov, lookahead, pincer, psto"
     with pytest.raises(ValueError, match=f"unknown controller 'pacman'.*{names}.*checkpoint"):
         make_controller("pacman")
