@@ -96,8 +96,11 @@ class _Heuristic(Controller):
         self._last = np.zeros((config.num_pursuers, 2))
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self._commands(pursuer_views(obs, self.config))
+
+    def _commands(self, views: list[PursuerView]) -> np.ndarray:
+        """Each pursuer's :meth:`velocity`, limited to the speed limit, in its heading frame."""
         cfg = self.config
-        views = pursuer_views(obs, cfg)
         out = np.zeros((len(views), 2))
         for i, view in enumerate(views):
             if view.evader_pos is None:  # nothing to chase yet: keep the last command

@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from psto_mj.control.fields import box_clearance_dirs, repulsion, wall_clearance
+from psto_mj.control.fields import arena_repulsion
 from psto_mj.control.guard import _guard_kernel
 from psto_mj.models.constants import airframe
-from psto_mj.policies.base import obstacle_centres, pursuer_views, world_to_heading
+from psto_mj.policies.base import PursuerView, obstacle_centres, pursuer_views
 from psto_mj.policies.heuristics import _check_params, _Heuristic
 from psto_mj.policies.pincer import (
     PincerParams,
@@ -70,17 +70,6 @@ class LookaheadParams:
 
     def __post_init__(self) -> None:
         _check_params(self)
-
-
-@numba.njit(cache=True)
-def _repulsion(x, centres, half, arena_radius, eta, rho0, body):
-    clear_w, away_w = wall_clearance(x, arena_radius, body)
-    clear_o, away_o = box_clearance_dirs(x, centres, half, body)
-    k = clear_o.shape[0]
-    clear, away = np.empty(k + 1), np.empty((k + 1, 2))
-    clear[0], away[0] = clear_w, away_w
-    clear[1:], away[1:] = clear_o, away_o
-    return repulsion(clear, away, eta, rho0), clear.min()
 
 
 @numba.njit(cache=True)
@@ -127,7 +116,7 @@ def _rollout(p0, vp0, e0, ve0, ev_state, centres, plan, prm, wprm, ev_prm, guard
                 if q != j:
                     team[m] = p[q]
                     m += 1
-            rep, _ = _repulsion(p[j], centres, half, radius, eta, rho0, body)
+            rep, _ = arena_repulsion(p[j], centres, half, radius, eta, rho0, body)
             c = pincer_velocity(team, targets[j], rep, prm, vp)
             s = math.hypot(c[0], c[1])
             if s > vp:
@@ -148,7 +137,7 @@ def _rollout(p0, vp0, e0, ve0, ev_state, centres, plan, prm, wprm, ev_prm, guard
                 v_new = v[j, a] + lag_p * (cmd[j, a] - v[j, a])
                 p[j, a] += 0.5 * dt * (v[j, a] + v_new)
                 v[j, a] = v_new
-            if _repulsion(p[j], centres, half, radius, eta, rho0, foot)[1] < 0.0:
+            if arena_repulsion(p[j], centres, half, radius, eta, rho0, foot)[1] < 0.0:
                 return MISS
         for j in range(n):  # two pursuers touching: a collision too
             for q in range(j + 1, n):
@@ -218,11 +207,12 @@ class LookaheadPincer(_Heuristic):
         self._pincer.reset(config)
         c, p, rep = config, self.params, self.params.pincer.repulsion
         dt = p.model_dt
+        half = c.arena.obstacle_size / 2
         lag = 1.0 - (1.0 - np.array([PURSUER_LAG, EVADER_LAG])) ** (dt / c.control_dt)
         self._wprm = np.array(
             [
                 c.arena.radius,
-                c.arena.obstacle_size / 2,
+                half,
                 c.pursuer_max_speed,
                 c.evader_speed,
                 c.capture_radius,
@@ -238,7 +228,6 @@ class LookaheadPincer(_Heuristic):
             ]
         )
         e = c.evader
-        half = c.arena.obstacle_size / 2
         model = APFEvader(e, c.evader_speed, c.arena.radius, half, c.capture_radius, c.pursuer_max_speed, dt)
         self._ev_prm = model.kernel_params
         g = c.guard
@@ -249,36 +238,34 @@ class LookaheadPincer(_Heuristic):
         cfg = self.config
         views = pursuer_views(obs, cfg)
         seen = [v for v in views if v.evader_pos is not None]
-        if not seen:
-            return self._last
-        ev_pos, ev_vel = seen[0].evader_pos, seen[0].evader_vel
-        speed = float(np.linalg.norm(ev_vel))
-        if speed > 0.2 * max(cfg.evader_speed, 1e-6):
-            self._ev_heading = ev_vel / speed
-        h = self._ev_heading
-        # The evader's internal state as far as it can be told from outside: its heading, no
-        # sliding side chosen yet, fleeing (it wanders only with every pursuer far away).
-        ev_state = np.array([h[0], h[1], h[0], h[1], 0.5, 0.0, 2.0])
-        p = np.array([v.pos for v in views])
-        vel = np.array([v.vel for v in views])
-        centres = np.ascontiguousarray(obstacle_centres(obs["global_state"], cfg.arena.radius))
-        _, weights = _plan(
-            p, vel, np.asarray(ev_pos, float), np.asarray(ev_vel, float), ev_state, centres,
-            self._headings, self.params.margin, self.params.temperature, self._prm, self._wprm,
-            self._ev_prm, self._guard,
-        )  # fmt: skip
-        out = np.zeros((len(views), 2))
-        for i, view in enumerate(views):
-            if view.evader_pos is None:
-                out[i] = self._last[i]
-                continue
-            v_world = weights[i, 1:] @ self._headings * cfg.pursuer_max_speed
-            if weights[i, 0] > 0.0:
-                own = self._pincer.velocity(i, view)
-                s = float(np.linalg.norm(own))
-                if s > cfg.pursuer_max_speed:
-                    own = own * cfg.pursuer_max_speed / s
-                v_world = v_world + weights[i, 0] * own
-            out[i] = world_to_heading(v_world, view.yaw)
-        self._last = out
-        return out
+        if seen:  # else every pursuer keeps its last command (the shared loop)
+            ev_pos, ev_vel = seen[0].evader_pos, seen[0].evader_vel
+            speed = float(np.linalg.norm(ev_vel))
+            if speed > 0.2 * max(cfg.evader_speed, 1e-6):
+                self._ev_heading = ev_vel / speed
+            h = self._ev_heading
+            # The evader's internal state as far as it can be told from outside: its heading, no
+            # sliding side chosen yet, fleeing (it wanders only with every pursuer far away).
+            ev_state = np.array([h[0], h[1], h[0], h[1], 0.5, 0.0, 2.0])
+            p = np.array([v.pos for v in views])
+            vel = np.array([v.vel for v in views])
+            centres = np.ascontiguousarray(obstacle_centres(obs["global_state"], cfg.arena.radius))
+            _, self._weights = _plan(
+                p, vel, np.asarray(ev_pos, float), np.asarray(ev_vel, float), ev_state, centres,
+                self._headings, self.params.margin, self.params.temperature, self._prm, self._wprm,
+                self._ev_prm, self._guard,
+            )  # fmt: skip
+        return self._commands(views)
+
+    def velocity(self, i: int, view: PursuerView) -> np.ndarray:
+        """The blend of this step's plan: the headings' commands and the pincer's own, clipped."""
+        vp = self.config.pursuer_max_speed
+        w = self._weights[i]
+        v_world = w[1:] @ self._headings * vp
+        if w[0] > 0.0:
+            own = self._pincer.velocity(i, view)
+            s = float(np.linalg.norm(own))
+            if s > vp:
+                own = own * vp / s
+            v_world = v_world + w[0] * own
+        return v_world

@@ -86,10 +86,15 @@ def slide_path(
 ) -> np.ndarray:
     """(steps, 2) points, one per :data:`STEP`, of a body leaving ``start`` along ``direction``
     at ``speed`` that slides along the circle of ``radius`` once it reaches it."""
-    dx, dy = float(direction[0]), float(direction[1])
-    norm = math.hypot(dx, dy)
-    ux, uy = (dx / norm * speed, dy / norm * speed) if norm > 1e-9 else (0.0, 0.0)
-    return _slide(float(start[0]), float(start[1]), ux, uy, float(radius), int(steps))
+    return _path(
+        float(start[0]),
+        float(start[1]),
+        float(direction[0]),
+        float(direction[1]),
+        speed,
+        float(radius),
+        int(steps),
+    )
 
 
 def intercept(path: np.ndarray, pos: np.ndarray, speed: float, reach: float) -> tuple[np.ndarray, float]:

@@ -26,7 +26,7 @@ import math
 import numba
 import numpy as np
 
-from psto_mj.control.fields import box_clearance_dirs, eta_for_unit_force, repulsion, wall_clearance
+from psto_mj.control.fields import arena_repulsion, eta_for_unit_force
 from psto_mj.tasks.config import EvaderConfig
 
 MODES = ("wander", "slip", "flee", "slide")
@@ -65,14 +65,7 @@ def _evader_kernel(x, v, pursuers, obstacles, prm, state, rand):
         dist[j] = math.sqrt((x[0] - pursuers[j, 0]) ** 2 + (x[1] - pursuers[j, 1]) ** 2)
         d_min = min(d_min, dist[j])
 
-    clear_w, away_w = wall_clearance(x, radius, body)
-    clear_o, away_o = box_clearance_dirs(x, obstacles, half, body)
-    clear = np.empty(clear_o.shape[0] + 1)
-    away = np.empty((clear_o.shape[0] + 1, 2))
-    clear[0], away[0] = clear_w, away_w
-    clear[1:], away[1:] = clear_o, away_o
-    f_rep = repulsion(clear, away, eta, rho0)
-    min_clear = clear.min()
+    f_rep, min_clear = arena_repulsion(x, obstacles, half, radius, eta, rho0, body)
 
     panic = (math.exp(1.0 - d_min / r_s) - 1.0) / (math.e - 1.0)
     # Hysteresis: once wandering, keep wandering until panic clearly exceeds the threshold, so

@@ -71,6 +71,27 @@ def box_clearance_dirs(x: np.ndarray, centers: np.ndarray, half: float, body_rad
 
 
 @numba.njit(cache=True)
+def arena_repulsion(
+    x: np.ndarray,
+    centers: np.ndarray,
+    half: float,
+    radius: float,
+    eta: float,
+    rho0: float,
+    body_radius: float,
+):
+    """Summed repulsion (2,) on point ``x`` from the circular wall of ``radius`` and the square
+    boxes (K, 2) of half side ``half``, and the least clearance to any of them."""
+    clear_w, away_w = wall_clearance(x, radius, body_radius)
+    clear_o, away_o = box_clearance_dirs(x, centers, half, body_radius)
+    clear = np.empty(clear_o.shape[0] + 1)
+    away = np.empty((clear_o.shape[0] + 1, 2))
+    clear[0], away[0] = clear_w, away_w
+    clear[1:], away[1:] = clear_o, away_o
+    return repulsion(clear, away, eta, rho0), clear.min()
+
+
+@numba.njit(cache=True)
 def tangent(f_rep: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Unit tangent to a repulsion (rotated by +-90 deg), on the side closer to ``reference``."""
     norm = math.sqrt(f_rep[0] * f_rep[0] + f_rep[1] * f_rep[1])
