@@ -40,7 +40,7 @@ _MAY_BE_ZERO = (
 
 def _check_params(params: Any) -> None:
     """Every numeric field of a parameter dataclass > 0 (>= 0 for :data:`_MAY_BE_ZERO`), and
-    ``damping_sign`` +1 or -1."""
+    ``damping_sign`` +1 or -1, ``relative`` 0 or 1."""
     owner = type(params).__name__
     for f in dataclasses.fields(params):
         value = getattr(params, f.name)
@@ -48,6 +48,8 @@ def _check_params(params: Any) -> None:
             continue  # validated on its own creation
         if f.name == "damping_sign":
             check_choice(owner, f.name, value, (1.0, -1.0))
+        elif f.name == "relative":
+            check_choice(owner, f.name, value, (0, 1))
         elif f.name in _MAY_BE_ZERO:
             check_real(owner, f.name, value, 0.0, 1e6)
         else:

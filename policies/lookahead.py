@@ -58,6 +58,10 @@ class LookaheadParams:
     """How long a tried heading is held before the rollout hands over to the pincer, s."""
     headings: int = 8
     """Headings tried per pursuer, evenly spaced round the circle."""
+    relative: int = 0
+    """0: the headings are fixed in the world (east, north-east, ...); 1: they turn with each
+    pursuer's pincer command, the first along it. Turned, the choice is the same in a rotated
+    world (a function of the state without the compass's steps), which a clone can follow."""
     margin: float = 0.2
     """Seconds a heading's rollout must capture sooner than the pincer's to be chosen."""
     temperature: float = 0.0
@@ -79,13 +83,14 @@ def _rollout(p0, vp0, e0, ve0, ev_state, centres, plan, prm, wprm, ev_prm, guard
     limit when none of these happens. A rollout still running at time ``bound`` stops there and
     returns it (it cannot win any more).
 
-    plan: (N, 3) per pursuer a heading (x, y) and whether it is held (1) or the pincer flies (0).
+    plan: (N, 3) per pursuer a heading (x, y) and the model steps it is held before the pincer
+    flies (0: the pincer from the start).
     wprm: arena radius, obstacle half side, vp, evader speed, capture radius, model dt, pursuer
     lag, evader lag (per model step), hold steps, horizon steps, eta, rho0, body radius, footprint.
     guard: pursuers guarded (0/1), evader guarded (0/1), margin, time constant.
     """
     radius, half, vp, ve, r_cap, dt = wprm[0], wprm[1], wprm[2], wprm[3], wprm[4], wprm[5]
-    lag_p, lag_e, hold, horizon = wprm[6], wprm[7], int(wprm[8]), int(wprm[9])
+    lag_p, lag_e, horizon = wprm[6], wprm[7], int(wprm[9])
     eta, rho0, body, foot = wprm[10], wprm[11], wprm[12], wprm[13]
     n = p0.shape[0]
     p, v, e, w = p0.copy(), vp0.copy(), e0.copy(), ve0.copy()
@@ -107,7 +112,7 @@ def _rollout(p0, vp0, e0, ve0, ev_state, centres, plan, prm, wprm, ev_prm, guard
             return bound
         targets = pincer_targets(p, e, w, prm, radius, vp, ve)
         for j in range(n):
-            if plan[j, 2] > 0.5 and k < hold:
+            if k < plan[j, 2]:
                 cmd[j, 0], cmd[j, 1] = plan[j, 0] * vp, plan[j, 1] * vp
                 continue
             team[0] = p[j]
@@ -154,10 +159,12 @@ def _rollout(p0, vp0, e0, ve0, ev_state, centres, plan, prm, wprm, ev_prm, guard
 
 @numba.njit(cache=True)
 def _plan(p, vp, e, ve, ev_state, centres, headings, margin, temperature, prm, wprm, ev_prm, guard):
-    """(N, 3) plan and (N, 1 + H) weights of the pincer's command and of each heading: pursuers
-    choose in turn, each against the choices made before it. Temperature 0: all weight on the
-    choice; above it, the softmin of the rollout costs (the pincer's less the margin)."""
-    n, n_h = p.shape[0], headings.shape[0]
+    """(N, 3) plan and (N, 1 + H) weights of the pincer's command and of each of the pursuer's
+    headings (N, H, 2): pursuers choose in turn, each against the choices made before it.
+    Temperature 0: all weight on the choice; above it, the softmin of the rollout costs (the
+    pincer's less the margin)."""
+    n, n_h = p.shape[0], headings.shape[1]
+    hold = wprm[8]
     plan = np.zeros((n, 3))
     weights = np.zeros((n, n_h + 1))
     no_bound = 2.0 * MISS
@@ -170,7 +177,7 @@ def _plan(p, vp, e, ve, ev_state, centres, headings, margin, temperature, prm, w
         costs[0] = base - margin
         best, choice = costs[0], -1
         for h in range(n_h):
-            plan[i, 0], plan[i, 1], plan[i, 2] = headings[h, 0], headings[h, 1], 1.0
+            plan[i, 0], plan[i, 1], plan[i, 2] = headings[i, h, 0], headings[i, h, 1], hold
             # A rollout that can no longer win (or, with a temperature, weigh) stops early.
             bound = best + 4.0 * temperature
             costs[h + 1] = _rollout(p, vp, e, ve, ev_state, centres, plan, prm, wprm, ev_prm, guard, bound)
@@ -183,7 +190,7 @@ def _plan(p, vp, e, ve, ev_state, centres, headings, margin, temperature, prm, w
         else:
             weights[i, choice + 1] = 1.0
         if choice >= 0:
-            plan[i, 0], plan[i, 1], plan[i, 2] = headings[choice, 0], headings[choice, 1], 1.0
+            plan[i, 0], plan[i, 1], plan[i, 2] = headings[i, choice, 0], headings[i, choice, 1], hold
             base = best
         else:
             plan[i] = 0.0
@@ -200,7 +207,7 @@ class LookaheadPincer(_Heuristic):
         self._pincer = PincerPursuer(self.params.pincer)
         self._prm = pincer_vector(self.params.pincer)
         angles = 2.0 * np.pi * np.arange(self.params.headings) / self.params.headings
-        self._headings = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        self._compass = np.stack([np.cos(angles), np.sin(angles)], axis=1)
 
     def reset(self, config: TaskConfig) -> None:
         super().reset(config)
@@ -233,6 +240,8 @@ class LookaheadPincer(_Heuristic):
         g = c.guard
         self._guard = np.array([float(g.enabled), float(e.brake), g.margin, g.time_constant])
         self._ev_heading = np.array([1.0, 0.0])
+        self._weights = np.zeros((c.num_pursuers, self.params.headings + 1))
+        self._weights[:, 0] = 1.0  # no plan yet: the pincer's own command
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         cfg = self.config
@@ -250,6 +259,11 @@ class LookaheadPincer(_Heuristic):
             p = np.array([v.pos for v in views])
             vel = np.array([v.vel for v in views])
             centres = np.ascontiguousarray(obstacle_centres(obs["global_state"], cfg.arena.radius))
+            self._headings = (
+                self._turned(views)
+                if self.params.relative
+                else (np.broadcast_to(self._compass, (len(views), *self._compass.shape)).copy())
+            )
             _, self._weights = _plan(
                 p, vel, np.asarray(ev_pos, float), np.asarray(ev_vel, float), ev_state, centres,
                 self._headings, self.params.margin, self.params.temperature, self._prm, self._wprm,
@@ -257,11 +271,33 @@ class LookaheadPincer(_Heuristic):
             )  # fmt: skip
         return self._commands(views)
 
+    @property
+    def choice(self) -> np.ndarray:
+        """Each pursuer's candidate of most weight in the last plan: -1 the pincer's own command,
+        else the index of its heading."""
+        return self._weights.argmax(axis=1) - 1
+
+    def _turned(self, views: list[PursuerView]) -> np.ndarray:
+        """(N, H, 2) the compass turned onto each pursuer's pincer command: onto the bearing to
+        the evader where that command is too slow to have a direction, unturned where the
+        pursuer does not see the evader."""
+        out = np.empty((len(views), *self._compass.shape))
+        c, s = self._compass[:, 0], self._compass[:, 1]
+        for i, view in enumerate(views):
+            d = self._pincer.velocity(i, view) if view.evader_pos is not None else np.zeros(2)
+            if np.linalg.norm(d) < 1e-3 and view.evader_pos is not None:
+                d = np.asarray(view.evader_pos, float) - view.pos
+            n = float(np.linalg.norm(d))
+            ux, uy = (d / n) if n > 1e-9 else (1.0, 0.0)
+            out[i, :, 0] = c * ux - s * uy
+            out[i, :, 1] = s * ux + c * uy
+        return out
+
     def velocity(self, i: int, view: PursuerView) -> np.ndarray:
         """The blend of this step's plan: the headings' commands and the pincer's own, clipped."""
         vp = self.config.pursuer_max_speed
         w = self._weights[i]
-        v_world = w[1:] @ self._headings * vp
+        v_world = w[1:] @ self._headings[i] * vp
         if w[0] > 0.0:
             own = self._pincer.velocity(i, view)
             s = float(np.linalg.norm(own))
