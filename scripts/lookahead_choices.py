@@ -13,8 +13,11 @@ from __future__ import annotations
 
 import argparse
 
+import numpy as np
+
 from psto_mj.policies import make_controller
 from psto_mj.policies.lookahead import LookaheadPincer
+from psto_mj.policies.rollout import run_episode
 from psto_mj.tasks import make_env
 
 
@@ -23,7 +26,21 @@ def count(spec: str, speed: float, obstacles: int, episodes: int, seed: int) -> 
     controller = make_controller(spec)
     if not isinstance(controller, LookaheadPincer):
         raise SystemExit(f"{spec!r} is not the lookahead pincer (lookahead or lookahead@FILE.json)")
-    steps = off = changed = captures = 0
+    tally = {"steps": 0, "off": 0, "changed": 0}
+    before: list[np.ndarray] = []
+
+    def tally_step(env, ts, action) -> None:
+        if action is None:  # the reset: no plan yet
+            before.clear()
+            return
+        choice = controller.choice.copy()
+        tally["off"] += int((choice >= 0).sum())
+        if before:
+            tally["changed"] += int((choice != before[0]).sum())
+        tally["steps"] += len(choice)
+        before[:] = [choice]
+
+    captures = 0
     for episode in range(episodes):
         env = make_env(
             2,
@@ -34,18 +51,8 @@ def count(spec: str, speed: float, obstacles: int, episodes: int, seed: int) -> 
             guard={"enabled": True},
             evader={"brake": True},
         )
-        ts = env.reset()
-        controller.reset(env.task.config)
-        before = None
-        while not ts.last():
-            ts = env.step(controller.act(ts.observation))
-            choice = controller.choice
-            off += int((choice >= 0).sum())
-            if before is not None:
-                changed += int((choice != before).sum())
-            steps += len(choice)
-            before = choice
-        captures += env.task.outcome == "capture"
+        captures += run_episode(env, controller, callback=tally_step).outcome == "capture"
+    steps, off, changed = tally["steps"], tally["off"], tally["changed"]
     return {
         "off_pincer": off / max(steps, 1),
         "changed": changed / max(steps, 1),
