@@ -14,6 +14,8 @@ ONBOARD_TEACHER_NAME = "teacher-onboard"
 """The shipped teacher fed the evader and teammates as the pursuers estimate them."""
 SOLO_NAME = "psto-1v1"
 """The paper's 1-vs-1 ablation: the shipped PSTO policy flying alone against the evader."""
+FULL_SPEED_NAME = "psto-full"
+"""The shipped PSTO policy with every command at the speed limit, in the direction it chooses."""
 SOLO_TASK = {"num_pursuers": 1}
 """What the 1-vs-1 ablation changes in any task it is evaluated in."""
 BASELINE_NAMES = ("reactive", "velocity", "separated", "open")
@@ -23,14 +25,18 @@ Separated-Input and OPEN (:mod:`psto_mj.policies.baselines`)."""
 
 def controller_names() -> list[str]:
     """Names :func:`make_controller` accepts besides file paths."""
-    return [*sorted(HEURISTICS), LEARNED_NAME, SOLO_NAME, *BASELINE_NAMES, TEACHER_NAME, ONBOARD_TEACHER_NAME]
+    return [
+        *sorted(HEURISTICS), LEARNED_NAME, FULL_SPEED_NAME, SOLO_NAME, *BASELINE_NAMES, TEACHER_NAME,
+        ONBOARD_TEACHER_NAME,
+    ]  # fmt: skip
 
 
 def controller_help() -> str:
     """One line for ``--controller`` flags."""
     return (
-        f"controller: {', '.join(controller_names())} (the shipped PSTO policy, the same policy flying "
-        "alone, the Purely Reactive, Velocity-Aware, Separated-Input and OPEN baselines, the "
+        f"controller: {', '.join(controller_names())} (the shipped PSTO policy, the same policy at "
+        "the speed limit, the same policy flying alone, the Purely Reactive, Velocity-Aware, "
+        "Separated-Input and OPEN baselines, the "
         "privileged-state teacher and the teacher on the pursuers' estimates), a heuristic with "
         "parameters (apf@tuned: tuned at 0.8 m/s; apf@FILE.json; "
         "apf@'{\"spacing_radius\": 5}'), or a .pt checkpoint / .onnx file"
@@ -38,8 +44,8 @@ def controller_help() -> str:
 
 
 def make_controller(name: str | Path) -> Controller:
-    """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``, ``psto``, ``psto-1v1``,
-    ``reactive``, ``velocity``, ``separated``, ``open``, ``teacher``, ``teacher-onboard``) or a
+    """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``, ``psto``, ``psto-full``,
+    ``psto-1v1``, ``reactive``, ``velocity``, ``separated``, ``open``, ``teacher``, ``teacher-onboard``) or a
     policy path.
 
     A controller that needs a task of its own carries it as ``task_overrides`` (TaskConfig
@@ -52,6 +58,10 @@ def make_controller(name: str | Path) -> Controller:
 
     if key.lower() == LEARNED_NAME:
         return LearnedPolicy()
+    if key.lower() == FULL_SPEED_NAME:
+        policy = LearnedPolicy(full_speed=True)
+        policy.name = FULL_SPEED_NAME
+        return policy
     if key.lower() == SOLO_NAME:
         policy = LearnedPolicy()
         policy.name = SOLO_NAME

@@ -60,8 +60,11 @@ class PursuerView:
     off: of each true obstacle box within LiDAR range)."""
 
 
-def pursuer_views(obs: dict[str, np.ndarray], config: TaskConfig) -> list[PursuerView]:
-    """Unpack an observation into one :class:`PursuerView` per pursuer."""
+def pursuer_views(
+    obs: dict[str, np.ndarray], config: TaskConfig, min_width: int = 1
+) -> list[PursuerView]:
+    """Unpack an observation into one :class:`PursuerView` per pursuer (``min_width``: see
+    :func:`lidar_obstacles`)."""
     est = np.asarray(obs["teammate_est"], dtype=np.float64)
     ev = np.asarray(obs["evader_est"], dtype=np.float64)
     quat = np.asarray(obs["proprio"], dtype=np.float64)[:, :4]
@@ -88,7 +91,8 @@ def pursuer_views(obs: dict[str, np.ndarray], config: TaskConfig) -> list[Pursue
                 evader_pos=ev[i, :2].copy() if seen else None,
                 evader_vel=ev[i, 3:5].copy() if seen else None,
                 obstacles=lidar_obstacles(
-                    psto[i, 0], config.psto, own[:2], yaw, np.vstack(drones), config.arena.radius
+                    psto[i, 0], config.psto, own[:2], yaw, np.vstack(drones), config.arena.radius,
+                    min_width=min_width,
                 )
                 if boxes is None
                 else box_points(boxes, own[:2], config.arena.obstacle_size / 2, config.lidar.r_max),
@@ -124,6 +128,7 @@ def lidar_obstacles(
     drones: np.ndarray,
     arena_radius: float,
     min_row: int = 1,
+    min_width: int = 1,
 ) -> np.ndarray:
     """Obstacle points (K, 2) in the world from a PSTO LiDAR channel (rows, cols).
 
@@ -131,6 +136,7 @@ def lidar_obstacles(
     floor); returns near known drones or at the boundary wall are removed (the wall is known
     and handled on its own); contiguous columns at similar range form one obstacle, which
     contributes its nearest point, so a wide obstacle does not push harder than a narrow one.
+    Clusters of fewer than ``min_width`` columns are dropped (a lone spurious return).
     """
     ch = np.asarray(lidar_channel, dtype=np.float64)[min_row:]
     prox = ch.max(axis=0)
@@ -154,8 +160,9 @@ def lidar_obstacles(
     out = []
     for lab in np.unique(labels):
         idx = np.flatnonzero(labels == lab)
-        out.append(pts[idx[np.argmin(r[idx])]])
-    return np.asarray(out)
+        if len(idx) >= min_width:
+            out.append(pts[idx[np.argmin(r[idx])]])
+    return np.asarray(out).reshape(-1, 2)
 
 
 def world_to_heading(v_world: np.ndarray, yaw: float) -> np.ndarray:

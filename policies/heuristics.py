@@ -23,7 +23,7 @@ from psto_mj.control.fields import eta_for_unit_force, repulsion, tangent, wall_
 from psto_mj.geometry import unit
 from psto_mj.policies.base import Controller, PursuerView, pursuer_views, world_to_heading
 from psto_mj.tasks.config import TaskConfig
-from psto_mj.validation import check_choice, check_positive, check_real
+from psto_mj.validation import check_choice, check_int, check_positive, check_real
 
 _MAY_BE_ZERO = (
     "c_v",
@@ -40,7 +40,7 @@ _MAY_BE_ZERO = (
 
 def _check_params(params: Any) -> None:
     """Every numeric field of a parameter dataclass > 0 (>= 0 for :data:`_MAY_BE_ZERO`), and
-    ``damping_sign`` +1 or -1, ``relative`` 0 or 1."""
+    ``damping_sign`` +1 or -1, ``relative`` 0 or 1, ``min_width`` a whole number of columns."""
     owner = type(params).__name__
     for f in dataclasses.fields(params):
         value = getattr(params, f.name)
@@ -50,6 +50,8 @@ def _check_params(params: Any) -> None:
             check_choice(owner, f.name, value, (1.0, -1.0))
         elif f.name == "relative":
             check_choice(owner, f.name, value, (0, 1))
+        elif f.name == "min_width":
+            check_int(owner, f.name, value, 1, 120)
         elif f.name in _MAY_BE_ZERO:
             check_real(owner, f.name, value, 0.0, 1e6)
         else:
@@ -66,6 +68,10 @@ class RepulsionParams:
     """Clearance of unit force, m (|F_r| = 1 at 0.7 m, eta ~ 0.53 m^3)."""
     body_radius: float = 0.32
     """Clearance is measured from this radius (rotor tips), m."""
+    min_width: int = 1
+    """LiDAR obstacle clusters narrower than this many columns are ignored (1: none is). A box
+    within the repulsion's reach spans many columns; a lone column is most often a spurious
+    return, whose repulsion at a random short range jerks the command for one step."""
 
     def __post_init__(self) -> None:
         _check_params(self)
@@ -98,7 +104,7 @@ class _Heuristic(Controller):
         self._last = np.zeros((config.num_pursuers, 2))
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return self._commands(pursuer_views(obs, self.config))
+        return self._commands(pursuer_views(obs, self.config, self.params.repulsion.min_width))
 
     def _commands(self, views: list[PursuerView]) -> np.ndarray:
         """Each pursuer's :meth:`velocity`, limited to the speed limit, in its heading frame."""

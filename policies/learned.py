@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from psto_mj.control.controllers import at_speed_limit
 from psto_mj.perception.psto import PSTOConfig
 from psto_mj.policies.actor import actor_obs_example
 from psto_mj.policies.base import GROUP_KEYS, Controller
@@ -278,11 +279,22 @@ class LearnedPolicy(Controller):
             about 4x faster per call on a CPU; the checkpoint's ``.onnx`` sibling when it was exported
             from this very file, else an export made in memory, about 2 s). An ``.onnx`` file always
             runs on ONNX Runtime.
+        full_speed: fly every command at the task's speed limit, in the direction the actor
+            chooses (:func:`~psto_mj.control.controllers.at_speed_limit`), as its demonstrators
+            fly. A cloned actor's mean command is slower than its labels where it is unsure of
+            their direction (the mean of unit vectors is shorter than one).
     """
 
     name = "psto"
 
-    def __init__(self, path: str | Path | None = None, shipped: str = "psto", runtime: str = "torch") -> None:
+    def __init__(
+        self,
+        path: str | Path | None = None,
+        shipped: str = "psto",
+        runtime: str = "torch",
+        full_speed: bool = False,
+    ) -> None:
+        self.full_speed = full_speed
         if runtime not in RUNTIMES:
             raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
         self.path = Path(path) if path is not None else shipped_policy_path(shipped)
@@ -321,6 +333,7 @@ class LearnedPolicy(Controller):
         )
         self = cls.__new__(cls)
         self.path, self._session, self.last_distribution = None, None, None
+        self.full_speed = False
         self.psto = psto or PSTOConfig()
         self.max_speed = max_speed
         self.actor_cfg = actor_cfg or DEFAULT_ACTOR_CFG
@@ -494,7 +507,11 @@ class LearnedPolicy(Controller):
         return self._plain_module
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return self.act_groups({g: obs.get(GROUP_KEYS[g]) for g in self.obs_groups})
+        action = self.act_groups({g: obs.get(GROUP_KEYS[g]) for g in self.obs_groups})
+        if not self.full_speed:
+            return action
+        config = getattr(self, "config", None)  # reset() gives the task's limit; else the actor's
+        return at_speed_limit(action, config.pursuer_max_speed if config else self.max_speed)
 
     def save(self, path: str | Path) -> Path:
         """Write the actor alone (weights, architecture, encoder configuration, provenance): the

@@ -245,7 +245,7 @@ class LookaheadPincer(_Heuristic):
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         cfg = self.config
-        views = pursuer_views(obs, cfg)
+        views = pursuer_views(obs, cfg, self.params.pincer.repulsion.min_width)
         seen = [v for v in views if v.evader_pos is not None]
         if seen:  # else every pursuer keeps its last command (the shared loop)
             ev_pos, ev_vel = seen[0].evader_pos, seen[0].evader_vel

@@ -78,6 +78,16 @@ KEEP_MIX_TABLE_II = (
     "keep teams=results/table2_student_keep_teams/results.csv",
     "psto=results/table2_student/results.csv",
 )
+FULL_SPEED_2V1 = (
+    "psto-full=results/student_full_2v1/results.csv",
+    "psto-full seed 2=results/student_full_2v1_seed2/results.csv",
+    "psto=results/student_2v1/results.csv",
+    "psto seed 2=results/student_2v1_seed2/results.csv",
+)
+FULL_SPEED_TABLE_II = (
+    "psto-full=results/table2_student_full/results.csv",
+    "psto=results/table2_student/results.csv",
+)
 LOOKAHEAD_TABLE_II = (
     "lookahead=results/table2_lookahead/results.csv",
     "tuned pincer=results/table2_pincer_tuned/results.csv",
@@ -173,6 +183,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         (KEEP_MIX_TABLE_II, 9),
         (LOOKAHEAD_TABLE_II, 9),
         (LOOKAHEAD_2V1, 20),
+        (FULL_SPEED_2V1, 20),
+        (FULL_SPEED_TABLE_II, 9),
     ],
     ids=[
         "2v1",
@@ -191,6 +203,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         "keep-mix-table-ii",
         "lookahead-table-ii",
         "lookahead-2v1",
+        "full-speed-2v1",
+        "full-speed-table-ii",
     ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):

@@ -141,6 +141,18 @@ class CascadedController:
         return self.airframe.mass * GRAVITY / 4.0
 
 
+def at_speed_limit(v: np.ndarray, max_speed: float, floor: float = 0.1) -> np.ndarray:
+    """Planar commands (..., 2) lengthened (or shortened) to ``max_speed``, direction kept.
+
+    Commands slower than ``floor`` x ``max_speed`` have no direction to speak of and are only
+    clipped; non-finite ones become zero, as in :func:`clip_speed`.
+    """
+    v = clip_speed(v, max_speed)
+    speed = np.linalg.norm(v, axis=-1, keepdims=True)
+    moving = speed > floor * max_speed
+    return np.where(moving, v * (max_speed / np.where(moving, speed, 1.0)), v)
+
+
 @numba.njit(cache=True)
 def _clip_speed(v, max_speed, out) -> None:
     for i in range(v.shape[0]):

@@ -11,6 +11,7 @@ from psto_mj.control.controllers import (
     AirframeParams,
     CascadedController,
     ControllerConfig,
+    at_speed_limit,
     clip_speed,
 )
 from psto_mj.tasks.quadrotor import ANGULAR_DRAG, LINEAR_DRAG, model_path
@@ -195,6 +196,16 @@ def test_clip_speed():
     np.testing.assert_allclose(v[1], [0.3, 0.4])
     np.testing.assert_allclose(v[2], [0.0, 0.8])
     np.testing.assert_allclose(v[3], [-0.48, 0.64])
+
+
+def test_at_speed_limit_keeps_the_direction_and_leaves_a_near_stop_alone():
+    v = at_speed_limit(np.array([[0.3, 0.4], [5.0, 0.0], [0.03, 0.04], [np.nan, 1.0], [0.0, 0.0]]), 0.8)
+    np.testing.assert_allclose(v[0], [0.48, 0.64])  # 0.5 m/s lengthened to 0.8, same heading
+    np.testing.assert_allclose(v[1], [0.8, 0.0])
+    np.testing.assert_allclose(v[2], [0.03, 0.04])  # 0.05 m/s: under a tenth of the limit
+    np.testing.assert_allclose(v[3], [0.0, 0.8])
+    np.testing.assert_allclose(v[4], [0.0, 0.0])
+    np.testing.assert_allclose(at_speed_limit(np.array([0.03, 0.04]), 0.8, floor=0.05), [0.48, 0.64])
 
 
 @pytest.mark.parametrize(

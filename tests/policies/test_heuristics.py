@@ -15,10 +15,12 @@ from psto_mj.policies.base import lidar_obstacles
 from psto_mj.policies.heuristics import (
     PARAMS,
     AngelaniPursuer,
+    APFParams,
     APFPursuer,
     HoverController,
     JanosovParams,
     JanosovPursuer,
+    RepulsionParams,
     flat_params,
     params_from_flat,
 )
@@ -86,6 +88,38 @@ def test_lidar_obstacles_follow_the_heading():
     channel = encode(box_face(3.0), None, None)[0]
     pts = lidar_obstacles(channel, DEFAULT_CONFIG, np.array([1.0, 1.0]), math.pi / 2, np.zeros((0, 2)), 9.0)
     np.testing.assert_allclose(pts[0], [1.0, 4.0], atol=0.1)  # 3 m ahead of a drone facing +y
+
+
+def test_lidar_obstacles_drop_clusters_narrower_than_min_width():
+    # A 0.4 m box face 3 m ahead spans 4 columns; a lone spurious return 0.5 m to the left, one.
+    spike = np.array([[0.0, 0.5, -0.02]])
+    channel = encode(np.vstack([box_face(3.0), spike]), None, None)[0]
+    args = (channel, DEFAULT_CONFIG, np.zeros(2), 0.0, np.zeros((0, 2)), 9.0)
+    every = lidar_obstacles(*args)
+    assert len(every) == 2
+    np.testing.assert_allclose(every[np.argmin(np.linalg.norm(every, axis=1))], [0.0, 0.5], atol=0.02)
+    wide = lidar_obstacles(*args, min_width=2)
+    assert wide.shape == (1, 2)
+    assert np.linalg.norm(wide[0]) == pytest.approx(3.0, abs=0.01)
+    assert lidar_obstacles(*args, min_width=4).shape == (1, 2)
+    assert lidar_obstacles(*args, min_width=5).shape == (0, 2)
+
+
+def test_a_heuristic_with_min_width_ignores_a_lone_return():
+    # The spurious return 0.4 m to the side repels plain APF; with min_width 2 it flies as in
+    # an empty scan.
+    spike = [np.array([[0.0, 0.4, -0.02]])]
+    target = (5.0, 0.0)
+    empty = controller(APFPursuer).act(observation([(0.0, 0.0)], target))
+    plain = controller(APFPursuer).act(observation([(0.0, 0.0)], target, lidar=spike))
+    params = APFParams(repulsion=RepulsionParams(min_width=2))
+    filtered = controller(APFPursuer, params=params).act(observation([(0.0, 0.0)], target, lidar=spike))
+    assert np.linalg.norm(plain - empty) > 0.1
+    np.testing.assert_allclose(filtered, empty, atol=1e-12)
+    assert params_from_flat("apf", {"repulsion.min_width": 2}).repulsion.min_width == 2
+    for bad in (0, 1.5):
+        with pytest.raises(ConfigError, match="min_width must be an integer in"):
+            RepulsionParams(min_width=bad)
 
 
 @pytest.mark.parametrize("yaw, expected", [(0.0, (V_MAX, 0.0)), (math.pi / 2, (0.0, -V_MAX))])

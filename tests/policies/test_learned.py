@@ -42,6 +42,25 @@ def test_shipped_policy_is_deterministic_and_within_the_speed_limit(shipped):
         ts = env.step(a)
 
 
+def test_the_full_speed_student_flies_the_students_directions_at_the_limit(shipped):
+    full = make_controller("psto-full")
+    assert full.name == "psto-full" and full.task_overrides == shipped.task_overrides
+    env = make_env(2, 3, 1.0, seed=11)
+    shipped.reset(env.task.config)
+    full.reset(env.task.config)
+    ts = env.reset()
+    slower = 0
+    for _ in range(20):
+        a, b = shipped.act(ts.observation), full.act(ts.observation)
+        speed = np.linalg.norm(a, axis=1)
+        np.testing.assert_allclose(np.linalg.norm(b, axis=1)[speed > 0.08], 0.8, rtol=1e-9)
+        cos = np.sum(a * b, axis=1) / np.maximum(np.linalg.norm(b, axis=1) * speed, 1e-12)
+        np.testing.assert_allclose(cos[speed > 0.08], 1.0, atol=1e-9)
+        slower += int((speed < 0.75).sum())
+        ts = env.step(b)
+    assert slower > 0  # the student's own commands are slower than the limit on some steps
+
+
 def test_shipped_policy_closes_on_a_slow_evader(shipped, closest_approach):
     # An untrained actor and the hover controller stay at the initial 3.6 m on this episode.
     d0, closest, outcome = closest_approach(shipped)
