@@ -60,9 +60,7 @@ class PursuerView:
     off: of each true obstacle box within LiDAR range)."""
 
 
-def pursuer_views(
-    obs: dict[str, np.ndarray], config: TaskConfig, min_width: int = 1
-) -> list[PursuerView]:
+def pursuer_views(obs: dict[str, np.ndarray], config: TaskConfig, min_width: int = 1) -> list[PursuerView]:
     """Unpack an observation into one :class:`PursuerView` per pursuer (``min_width``: see
     :func:`lidar_obstacles`)."""
     est = np.asarray(obs["teammate_est"], dtype=np.float64)
@@ -91,7 +89,12 @@ def pursuer_views(
                 evader_pos=ev[i, :2].copy() if seen else None,
                 evader_vel=ev[i, 3:5].copy() if seen else None,
                 obstacles=lidar_obstacles(
-                    psto[i, 0], config.psto, own[:2], yaw, np.vstack(drones), config.arena.radius,
+                    psto[i, 0],
+                    config.psto,
+                    own[:2],
+                    yaw,
+                    np.vstack(drones),
+                    config.arena.radius,
                     min_width=min_width,
                 )
                 if boxes is None
