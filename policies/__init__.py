@@ -14,8 +14,11 @@ ONBOARD_TEACHER_NAME = "teacher-onboard"
 """The shipped teacher fed the evader and teammates as the pursuers estimate them."""
 SOLO_NAME = "psto-1v1"
 """The paper's 1-vs-1 ablation: the shipped PSTO policy flying alone against the evader."""
+FULL_SPEED_SUFFIX = "+full"
+"""``NAME+full`` / ``PATH+full``: a learned controller with every command at the speed limit, in
+the direction it chooses (``LearnedPolicy.full_speed``)."""
 FULL_SPEED_NAME = "psto-full"
-"""The shipped PSTO policy with every command at the speed limit, in the direction it chooses."""
+"""The shipped PSTO policy at the speed limit (``psto+full``)."""
 SOLO_TASK = {"num_pursuers": 1}
 """What the 1-vs-1 ablation changes in any task it is evaluated in."""
 BASELINE_NAMES = ("reactive", "velocity", "separated", "open")
@@ -39,7 +42,8 @@ def controller_help() -> str:
         "Separated-Input and OPEN baselines, the "
         "privileged-state teacher and the teacher on the pursuers' estimates), a heuristic with "
         "parameters (apf@tuned: tuned at 0.8 m/s; apf@FILE.json; "
-        "apf@'{\"spacing_radius\": 5}'), or a .pt checkpoint / .onnx file"
+        "apf@'{\"spacing_radius\": 5}'), or a .pt checkpoint / .onnx file; a learned one with "
+        "+full (teacher+full, PATH+full) flies every command at the speed limit"
     )
 
 
@@ -52,6 +56,8 @@ def make_controller(name: str | Path) -> Controller:
     overrides): ``psto-1v1`` has :data:`SOLO_TASK`, one pursuer whatever the team size asked for.
     """
     key = str(name)
+    if key.lower().endswith(FULL_SPEED_SUFFIX):
+        return _at_full_speed(key[: -len(FULL_SPEED_SUFFIX)])
     if is_heuristic(key):
         return make_heuristic(key)
     from psto_mj.policies.learned import LearnedPolicy
@@ -59,7 +65,7 @@ def make_controller(name: str | Path) -> Controller:
     if key.lower() == LEARNED_NAME:
         return LearnedPolicy()
     if key.lower() == FULL_SPEED_NAME:
-        policy = LearnedPolicy(full_speed=True)
+        policy = _at_full_speed(LEARNED_NAME)
         policy.name = FULL_SPEED_NAME
         return policy
     if key.lower() == SOLO_NAME:
@@ -90,6 +96,21 @@ def make_controller(name: str | Path) -> Controller:
         f"unknown controller {key!r}; choose one of {', '.join(controller_names())} or give the path of a "
         ".pt checkpoint or .onnx policy"
     )
+
+
+def _at_full_speed(key: str) -> Controller:
+    """The learned controller ``key`` flying every command at the speed limit."""
+    from psto_mj.policies.learned import LearnedPolicy
+
+    policy = make_controller(key)
+    if not isinstance(policy, LearnedPolicy):
+        raise ValueError(
+            f"{key}{FULL_SPEED_SUFFIX}: {FULL_SPEED_SUFFIX} applies to a learned policy (psto, teacher, the "
+            f"baselines or a .pt / .onnx file), not to {key!r}"
+        )
+    policy.full_speed = True
+    policy.name += FULL_SPEED_SUFFIX
+    return policy
 
 
 __all__ = ["BASELINE_NAMES", "Controller", "controller_help", "controller_names", "make_controller"]

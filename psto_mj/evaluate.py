@@ -188,7 +188,7 @@ def _controller_specs(
 ) -> list[ControllerSpec]:
     """Build each controller once here, so that a bad name or file fails before any episode runs;
     ``protocol`` ``paper`` switches the heuristics' perception off (:data:`PROTOCOLS`)."""
-    from psto_mj.policies import controller_names, make_controller
+    from psto_mj.policies import FULL_SPEED_SUFFIX, controller_names, make_controller
     from psto_mj.policies.heuristics import is_heuristic, split_spec
     from psto_mj.tasks.config import TaskConfig
 
@@ -202,6 +202,8 @@ def _controller_specs(
             ctrl = make_controller(name)
         except (ValueError, OSError, KeyError) as err:  # PolicyLoadError is a ValueError
             fail(parser, f"--controller {name}: {err}")
+        full = name.lower().endswith(FULL_SPEED_SUFFIX)  # NAME+full: resolve NAME, keep the suffix
+        suffix, name = (FULL_SPEED_SUFFIX, name[: -len(FULL_SPEED_SUFFIX)]) if full else ("", name)
         learned = not is_heuristic(name)
         path = learned and name.lower() not in controller_names()
         base, kind, params = split_spec(name)
@@ -214,6 +216,7 @@ def _controller_specs(
         else:  # a tuning file: workers may run in another directory, or on another machine
             params = str(Path(params).resolve())
             label = f"{base}@{Path(params).stem}"
+        label += suffix
         while label in {s.label for s in specs}:
             label += "'"
         psto = getattr(ctrl, "psto", None)
@@ -224,7 +227,9 @@ def _controller_specs(
         # A controller with a task of its own (the 1-vs-1 ablation flies one pursuer) meets the
         # same layouts as the others: its rows keep the condition's team size.
         own.update(ctrl.task_overrides)
-        source = str(Path(name).resolve()) if path else f"{base}@{params}" if kind else name.lower()
+        source = (
+            str(Path(name).resolve()) if path else f"{base}@{params}" if kind else name.lower()
+        ) + suffix
         column = paper_column(base, learned, getattr(ctrl, "kind", None))
         specs.append(ControllerSpec(label, source, column, json.dumps(own)))
     return specs

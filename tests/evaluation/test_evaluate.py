@@ -159,6 +159,16 @@ def test_trained_policy_paths_load_and_run(tmp_path: Path, tiny_policies: tuple[
     assert "paper: PSTO SR" in report  # trained policies are compared with the paper's PSTO column
 
 
+def test_a_policy_path_at_full_speed_is_its_own_row(tmp_path: Path, tiny_policies: tuple[Path, Path]) -> None:
+    _, pt = tiny_policies
+    args = ["--controller", f"{pt},{pt}+full", "--speeds", "1.0", "--obstacles", "0", "--episodes", "1"]
+    out = _run(tmp_path, "full", *args, *SHORT, "--workers", "1")
+    rows = [r.split(",") for r in (out / "results.csv").read_text().splitlines()[1:]]
+    assert [r[0] for r in rows] == ["tiny", "tiny+full"]
+    run = json.loads((out / "run.json").read_text())
+    assert run["controllers"][1]["source"] == str(pt.resolve()) + "+full"
+
+
 def _usage_error(capsys: pytest.CaptureFixture, argv: list[str]) -> str:
     with pytest.raises(SystemExit) as exc:
         main(argv)
@@ -172,6 +182,7 @@ def _usage_error(capsys: pytest.CaptureFixture, argv: list[str]) -> str:
     "args, message",
     [
         (["--controller", "nosuch"], "--controller nosuch: unknown controller 'nosuch'"),
+        (["--controller", "apf+full"], "--controller apf+full: apf+full: +full applies to a learned policy"),
         (["--controller", "apf", "--speeds", ""], "--speeds: empty list"),
         (["--controller", "apf", "--speeds", "0.8,,1.0"], "--speeds: empty list or empty item"),
         (["--controller", "apf", "--speeds", "fast"], "--speeds: 'fast' is not a number"),

@@ -61,6 +61,14 @@ def test_the_full_speed_student_flies_the_students_directions_at_the_limit(shipp
     assert slower > 0  # the student's own commands are slower than the limit on some steps
 
 
+def test_any_learned_controller_flies_at_full_speed_with_the_suffix():
+    teacher = make_controller("teacher+full")
+    assert teacher.name == "teacher+full" and teacher.full_speed and teacher.kind == "teacher"
+    assert not make_controller("teacher").full_speed
+    with pytest.raises(ValueError, match=r"\+full applies to a learned policy"):
+        make_controller("pincer+full")
+
+
 def test_shipped_policy_closes_on_a_slow_evader(shipped, closest_approach):
     # An untrained actor and the hover controller stay at the initial 3.6 m on this episode.
     d0, closest, outcome = closest_approach(shipped)
