@@ -88,6 +88,11 @@ FULL_SPEED_TABLE_II = (
     "psto-full=results/table2_student_full/results.csv",
     "psto=results/table2_student/results.csv",
 )
+TFULL_TABLE_II = (
+    "tfull=results/table2_student_tfull/results.csv",
+    "psto-full=results/table2_student_full/results.csv",
+    "psto=results/table2_student/results.csv",
+)
 LOOKAHEAD_TABLE_II = (
     "lookahead=results/table2_lookahead/results.csv",
     "tuned pincer=results/table2_pincer_tuned/results.csv",
@@ -185,6 +190,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         (LOOKAHEAD_2V1, 20),
         (FULL_SPEED_2V1, 20),
         (FULL_SPEED_TABLE_II, 9),
+        (TFULL_TABLE_II, 9),
     ],
     ids=[
         "2v1",
@@ -205,6 +211,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         "lookahead-2v1",
         "full-speed-2v1",
         "full-speed-table-ii",
+        "tfull-table-ii",
     ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):
