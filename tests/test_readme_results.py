@@ -93,6 +93,11 @@ TFULL_TABLE_II = (
     "psto-full=results/table2_student_full/results.csv",
     "psto=results/table2_student/results.csv",
 )
+TFULL_2V1 = (
+    "tfull=results/student_tfull_2v1/results.csv",
+    "psto-full=results/student_full_2v1/results.csv",
+    "psto=results/student_2v1/results.csv",
+)
 LOOKAHEAD_TABLE_II = (
     "lookahead=results/table2_lookahead/results.csv",
     "tuned pincer=results/table2_pincer_tuned/results.csv",
@@ -191,6 +196,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         (FULL_SPEED_2V1, 20),
         (FULL_SPEED_TABLE_II, 9),
         (TFULL_TABLE_II, 9),
+        (TFULL_2V1, 20),
     ],
     ids=[
         "2v1",
@@ -212,6 +218,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         "full-speed-2v1",
         "full-speed-table-ii",
         "tfull-table-ii",
+        "tfull-2v1",
     ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):
