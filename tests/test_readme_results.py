@@ -98,6 +98,10 @@ TFULL_2V1 = (
     "psto-full=results/student_full_2v1/results.csv",
     "psto=results/student_2v1/results.csv",
 )
+TFULL_2V1_SEED2 = (
+    "tfull seed 2=results/student_tfull_2v1_seed2/results.csv",
+    "psto-full seed 2=results/student_full_2v1_seed2/results.csv",
+)
 LOOKAHEAD_TABLE_II = (
     "lookahead=results/table2_lookahead/results.csv",
     "tuned pincer=results/table2_pincer_tuned/results.csv",
@@ -197,6 +201,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         (FULL_SPEED_TABLE_II, 9),
         (TFULL_TABLE_II, 9),
         (TFULL_2V1, 20),
+        (TFULL_2V1_SEED2, 20),
     ],
     ids=[
         "2v1",
@@ -219,6 +224,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         "full-speed-table-ii",
         "tfull-table-ii",
         "tfull-2v1",
+        "tfull-2v1-seed2",
     ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):
