@@ -17,13 +17,23 @@ SOLO_NAME = "psto-1v1"
 FULL_SPEED_SUFFIX = "+full"
 """``NAME+full`` / ``PATH+full``: a learned controller with every command at the speed limit, in
 the direction it chooses (``LearnedPolicy.full_speed``)."""
+MEAN_SPEED_SUFFIX = "+mean"
+"""``NAME+mean`` / ``PATH+mean``: a learned controller flying the actor's mean command as it is,
+whatever its policy file says (the shipped student's says full speed)."""
+SPEED_SUFFIXES = {FULL_SPEED_SUFFIX: True, MEAN_SPEED_SUFFIX: False}
 FULL_SPEED_NAME = "psto-full"
-"""The shipped PSTO policy at the speed limit (``psto+full``)."""
+"""The shipped PSTO policy at the speed limit (``psto+full``; the shipped student flies so anyway)."""
 SOLO_TASK = {"num_pursuers": 1}
 """What the 1-vs-1 ablation changes in any task it is evaluated in."""
 BASELINE_NAMES = ("reactive", "velocity", "separated", "open")
 """The paper's learned baselines, shipped trained: Purely Reactive, Velocity-Aware,
 Separated-Input and OPEN (:mod:`psto_mj.policies.baselines`)."""
+
+
+def split_speed_suffix(key: str) -> tuple[str, str]:
+    """``("PATH", "+full")`` for ``PATH+full`` (likewise ``+mean``), ``(key, "")`` without a suffix."""
+    suffix = next((x for x in SPEED_SUFFIXES if key.lower().endswith(x)), "")
+    return key[: len(key) - len(suffix)], suffix
 
 
 def controller_names() -> list[str]:
@@ -43,7 +53,8 @@ def controller_help() -> str:
         "privileged-state teacher and the teacher on the pursuers' estimates), a heuristic with "
         "parameters (apf@tuned: tuned at 0.8 m/s; apf@FILE.json; "
         "apf@'{\"spacing_radius\": 5}'), or a .pt checkpoint / .onnx file; a learned one with "
-        "+full (teacher+full, PATH+full) flies every command at the speed limit"
+        "+full (teacher+full, PATH+full) flies every command at the speed limit, with +mean (psto+mean) "
+        "the actor's mean command as it is"
     )
 
 
@@ -55,9 +66,9 @@ def make_controller(name: str | Path) -> Controller:
     A controller that needs a task of its own carries it as ``task_overrides`` (TaskConfig
     overrides): ``psto-1v1`` has :data:`SOLO_TASK`, one pursuer whatever the team size asked for.
     """
-    key = str(name)
-    if key.lower().endswith(FULL_SPEED_SUFFIX):
-        return _at_full_speed(key[: -len(FULL_SPEED_SUFFIX)])
+    key, suffix = split_speed_suffix(str(name))
+    if suffix:
+        return _at_speed(key, suffix, SPEED_SUFFIXES[suffix])
     if is_heuristic(key):
         return make_heuristic(key)
     from psto_mj.policies.learned import LearnedPolicy
@@ -65,7 +76,7 @@ def make_controller(name: str | Path) -> Controller:
     if key.lower() == LEARNED_NAME:
         return LearnedPolicy()
     if key.lower() == FULL_SPEED_NAME:
-        policy = _at_full_speed(LEARNED_NAME)
+        policy = _at_speed(LEARNED_NAME, FULL_SPEED_SUFFIX, True)
         policy.name = FULL_SPEED_NAME
         return policy
     if key.lower() == SOLO_NAME:
@@ -98,19 +109,27 @@ def make_controller(name: str | Path) -> Controller:
     )
 
 
-def _at_full_speed(key: str) -> Controller:
-    """The learned controller ``key`` flying every command at the speed limit."""
+def _at_speed(key: str, suffix: str, full: bool) -> Controller:
+    """The learned controller ``key`` flying every command at the speed limit (``full``) or its
+    mean command as it is."""
     from psto_mj.policies.learned import LearnedPolicy
 
     policy = make_controller(key)
     if not isinstance(policy, LearnedPolicy):
         raise ValueError(
-            f"{key}{FULL_SPEED_SUFFIX}: {FULL_SPEED_SUFFIX} applies to a learned policy (psto, teacher, the "
+            f"{key}{suffix}: {suffix} applies to a learned policy (psto, teacher, the "
             f"baselines or a .pt / .onnx file), not to {key!r}"
         )
-    policy.full_speed = True
-    policy.name += FULL_SPEED_SUFFIX
+    policy.full_speed = full
+    policy.name += suffix
     return policy
 
 
-__all__ = ["BASELINE_NAMES", "Controller", "controller_help", "controller_names", "make_controller"]
+__all__ = [
+    "BASELINE_NAMES",
+    "Controller",
+    "controller_help",
+    "controller_names",
+    "make_controller",
+    "split_speed_suffix",
+]

@@ -39,6 +39,8 @@ PROVENANCE = ("iteration", "stage", "samples", "wall_time", "task", "teacher", "
 """What a policy file keeps of the run that made it (a slim file keeps it too): ``teacher`` is the
 policy a student learned from (``training.checkpoints.teacher_provenance``), ``demonstrator`` the
 warm start's (:func:`demonstrator_provenance`)."""
+FULL_SPEED_KEY = "full_speed"
+"""A policy file's flight setting: every command flown at the speed limit (:class:`LearnedPolicy`)."""
 RUNTIMES = ("torch", "onnx")
 SHIPPED_POLICIES = {
     "psto": SHIPPED_POLICY,
@@ -282,7 +284,9 @@ class LearnedPolicy(Controller):
         full_speed: fly every command at the task's speed limit, in the direction the actor
             chooses (:func:`~psto_mj.control.controllers.at_speed_limit`), as its demonstrators
             fly. A cloned actor's mean command is slower than its labels where it is unsure of
-            their direction (the mean of unit vectors is shorter than one).
+            their direction (the mean of unit vectors is shorter than one). ``None``: as the
+            policy file says (its ``full_speed`` entry, which :meth:`save` and
+            :meth:`export_onnx` write; the shipped student's is set).
     """
 
     name = "psto"
@@ -292,9 +296,8 @@ class LearnedPolicy(Controller):
         path: str | Path | None = None,
         shipped: str = "psto",
         runtime: str = "torch",
-        full_speed: bool = False,
+        full_speed: bool | None = None,
     ) -> None:
-        self.full_speed = full_speed
         if runtime not in RUNTIMES:
             raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
         self.path = Path(path) if path is not None else shipped_policy_path(shipped)
@@ -314,8 +317,9 @@ class LearnedPolicy(Controller):
             self._load_onnx(self.path)
         else:
             self._load_checkpoint()
-            if runtime == "onnx":
-                self._attach_onnx_runtime()
+        self.full_speed = bool(self.meta.get(FULL_SPEED_KEY, False)) if full_speed is None else full_speed
+        if self.actor is not None and runtime == "onnx":
+            self._attach_onnx_runtime()
 
     @classmethod
     def untrained(
@@ -348,7 +352,7 @@ class LearnedPolicy(Controller):
         self.psto = PSTOConfig(**data["psto"])
         self.max_speed = float(data["max_speed"])
         self.actor_cfg = data["actor_cfg"]
-        self.meta = {k: data[k] for k in PROVENANCE if k in data}
+        self.meta = {k: data[k] for k in (*PROVENANCE, FULL_SPEED_KEY) if k in data}
         if "demonstrator" not in self.meta and (demo := demonstrator_provenance(data.get("train_config"))):
             self.meta["demonstrator"] = demo
         self.task_overrides = flight_overrides(data.get("task"))
@@ -422,6 +426,7 @@ class LearnedPolicy(Controller):
             "actor_cfg": self.actor_cfg,
         }
         info.update({k: v for k, v in self.meta.items() if k in PROVENANCE and k != "task"})
+        info[FULL_SPEED_KEY] = self.full_speed
         info.update(self.task_overrides)
         if self.path is not None:
             info["source_sha256"] = _sha256(self.path)
@@ -527,6 +532,7 @@ class LearnedPolicy(Controller):
             "psto": dataclasses.asdict(self.psto),
             "max_speed": self.max_speed,
             **self.meta,
+            FULL_SPEED_KEY: self.full_speed,
         }
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -608,9 +614,19 @@ def main(argv: list[str] | None = None) -> int:
         "checkpoint", help="a checkpoint written by python -m psto_mj.train (or a slim policy)"
     )
     parser.add_argument("out", help="OUT.pt (actor only) or OUT.onnx")
+    speed = parser.add_mutually_exclusive_group()
+    speed.add_argument(
+        "--full-speed",
+        action="store_true",
+        help="the written policy flies every command at the speed limit, in the direction it chooses",
+    )
+    speed.add_argument(
+        "--mean-speed", action="store_true", help="the written policy flies the actor's mean command as it is"
+    )
     args = parser.parse_args(argv)
+    full_speed = True if args.full_speed else False if args.mean_speed else None
     try:
-        policy = LearnedPolicy(args.checkpoint)
+        policy = LearnedPolicy(args.checkpoint, full_speed=full_speed)
     except (FileNotFoundError, PolicyLoadError) as err:
         parser.error(str(err))
     out = policy.export_onnx(args.out) if args.out.endswith(".onnx") else policy.save(args.out)

@@ -188,7 +188,7 @@ def _controller_specs(
 ) -> list[ControllerSpec]:
     """Build each controller once here, so that a bad name or file fails before any episode runs;
     ``protocol`` ``paper`` switches the heuristics' perception off (:data:`PROTOCOLS`)."""
-    from psto_mj.policies import FULL_SPEED_SUFFIX, controller_names, make_controller
+    from psto_mj.policies import controller_names, make_controller, split_speed_suffix
     from psto_mj.policies.heuristics import is_heuristic, split_spec
     from psto_mj.tasks.config import TaskConfig
 
@@ -202,8 +202,7 @@ def _controller_specs(
             ctrl = make_controller(name)
         except (ValueError, OSError, KeyError) as err:  # PolicyLoadError is a ValueError
             fail(parser, f"--controller {name}: {err}")
-        full = name.lower().endswith(FULL_SPEED_SUFFIX)  # NAME+full: resolve NAME, keep the suffix
-        suffix, name = (FULL_SPEED_SUFFIX, name[: -len(FULL_SPEED_SUFFIX)]) if full else ("", name)
+        name, suffix = split_speed_suffix(name)  # NAME+full / NAME+mean: resolve NAME, keep the suffix
         learned = not is_heuristic(name)
         path = learned and name.lower() not in controller_names()
         base, kind, params = split_spec(name)

@@ -61,7 +61,10 @@ def run_checkpoints(path: Path) -> list[Path]:
 
 
 def wall_hours(path: Path) -> tuple[float, int, int]:
-    """(hours of training, iteration, agent-steps) a checkpoint records."""
+    """(hours of training, iteration, agent-steps) a checkpoint records (``PATH+full``: ``PATH``'s)."""
+    from psto_mj.policies import split_speed_suffix
+
+    path = Path(split_speed_suffix(str(path))[0])
     data = read_checkpoint(path, ("actor_cfg", "actor_state_dict"), "training checkpoint")
     if data.get("wall_time") is None:
         raise PolicyLoadError(f"{path} records no wall_time (a slim policy?); give its training checkpoint")

@@ -30,7 +30,8 @@ World positions are moved into the arena frame (arena centre at the origin) firs
 arena is centred on its world origin (the LSTM predictor's features assume that). The replay adds no
 noise. Output npz: ``t`` (T,) absolute frame times (s), ``psto`` (T, P, 2, 6, 120), ``proprio`` (T, P, 12),
 ``action`` (T, P, 2) (the policy's output), plus ``t_ns``, ``command`` (the speed-limited action the drone
-would fly), ``valid`` (T, P), ``evader_observed`` (T, P), ``cloud_age`` / ``odom_age`` (T, P), ``pursuers``,
+would fly; at the limit for a policy whose file says full speed), ``valid`` (T, P), ``evader_observed``
+(T, P), ``cloud_age`` / ``odom_age`` (T, P), ``pursuers``,
 ``evader`` (-1 for none), ``info`` (JSON: the settings, each pursuer's extrinsic and twist frame, and the
 summary below), and the out-of-distribution flags ``ood`` (T, P), ``saturated`` (T, P) and
 ``near_uniform`` (T, P) (:mod:`psto_mj.sim2real.ood`). Rows of pursuers that cannot be replayed, or
@@ -57,7 +58,7 @@ import numpy as np
 
 from psto_mj.cli import flag_error
 from psto_mj.comms import LinkConfig, SharedStateEstimator, TrackerConfig
-from psto_mj.control.controllers import clip_speed
+from psto_mj.control.controllers import at_speed_limit, clip_speed
 from psto_mj.geometry import quat_to_mat
 from psto_mj.perception.boundary import cast_boundary
 from psto_mj.perception.pipeline import IntentEncoder, intent_vector, proprio_vector
@@ -394,7 +395,9 @@ def _step(
         action = np.asarray(policy.act_arrays(psto, proprio, intent=intent), np.float64)
     else:
         action = np.asarray(policy.act_arrays(psto, proprio), np.float64)
-    command = clip_speed(action, float(policy.max_speed))
+    # What the drones would fly: a policy whose file says full speed is flown at the limit.
+    fly = at_speed_limit if getattr(policy, "full_speed", False) else clip_speed
+    command = fly(action, float(policy.max_speed))
     ok = frame.replayed & frame.known & frame.fresh
     # Never a non-finite number in a valid row, whatever reached the encoder or the policy.
     finite = np.isfinite(action).all(axis=1) & np.isfinite(proprio).all(axis=1)

@@ -32,6 +32,7 @@ def test_run_directories_list_their_checkpoints_by_iteration_and_clocks_add_up(t
         checkpoint(run / f"model_{it}.pt", 36.0 * it, it)
     assert [p.name for p in hours.run_checkpoints(run)] == ["model_5.pt", "model_25.pt", "model_100.pt"]
     assert hours.wall_hours(run / "model_100.pt")[:2] == (1.0, 100)
+    assert hours.wall_hours(f"{run / 'model_25.pt'}+full")[:2] == (0.25, 25)  # flown at full speed
     with pytest.raises(Exception, match="no wall_time"):
         hours.wall_hours(checkpoint(tmp_path / "slim.pt", None, 1))
     with pytest.raises(ValueError, match="NAME=PATH"):

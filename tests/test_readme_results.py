@@ -102,6 +102,17 @@ TFULL_2V1_SEED2 = (
     "tfull seed 2=results/student_tfull_2v1_seed2/results.csv",
     "psto-full seed 2=results/student_full_2v1_seed2/results.csv",
 )
+SHIPPED_2V1 = (
+    "psto=results/shipped_2v1/results.csv",
+    "psto seed 2=results/student_tfull_2v1_seed2/results.csv",
+    "teacher=results/teacher_tuned_2v1/results.csv",
+    "first student=results/student_2v1/results.csv",
+)
+SHIPPED_TABLE_II = (
+    "psto=results/table2_shipped/results.csv",
+    "teacher=results/table2_teacher_tuned/results.csv",
+    "first student=results/table2_student/results.csv",
+)
 LOOKAHEAD_TABLE_II = (
     "lookahead=results/table2_lookahead/results.csv",
     "tuned pincer=results/table2_pincer_tuned/results.csv",
@@ -202,6 +213,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         (TFULL_TABLE_II, 9),
         (TFULL_2V1, 20),
         (TFULL_2V1_SEED2, 20),
+        (SHIPPED_2V1, 20),
+        (SHIPPED_TABLE_II, 9),
     ],
     ids=[
         "2v1",
@@ -225,6 +238,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         "tfull-table-ii",
         "tfull-2v1",
         "tfull-2v1-seed2",
+        "shipped-2v1",
+        "shipped-table-ii",
     ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):

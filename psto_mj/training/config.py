@@ -137,6 +137,9 @@ class TrainConfig:
     """DAgger rounds after the warm start's cloning: each flies ``bc_episodes`` episodes with the
     cloned actor, labels every visited state with ``bc_controller`` and refits on all the
     demonstrations so far (the clone learns to recover from its own mistakes)."""
+    bc_full_speed: bool = False
+    """The clone flies its DAgger rounds at the speed limit, in the directions it chooses (as
+    ``PATH+full`` does in evaluation), so it visits the states it will meet when flown so."""
     bc_rows: str = ""
     """A demonstrations file (a run's ``demonstrations.npz``, see ``bc_keep_rows``) whose rows the
     warm start's fits start from: its demonstrations and DAgger rounds add to them, so a run that
@@ -187,6 +190,7 @@ class TrainConfig:
         check_int(owner, "bc_dagger", self.bc_dagger, lo=0)
         check_real(owner, "bc_kappa", self.bc_kappa, 2.0, 1000.0, lo_open=True)
         check_bool(owner, "bc_keep_rows", self.bc_keep_rows)
+        check_bool(owner, "bc_full_speed", self.bc_full_speed)
         if not isinstance(self.bc_rows, str):
             fail(owner, "bc_rows", "a demonstrations file's path or empty", self.bc_rows)
         if (self.bc_rows or self.bc_keep_rows) and demonstrator_provenance(dataclasses.asdict(self)) is None:

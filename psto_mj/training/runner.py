@@ -321,10 +321,14 @@ class TrainingRun:
 
     def _demonstrator(self) -> dict[str, Any] | None:
         """A warm start that clones a policy file makes that policy the run's teacher."""
+        from psto_mj.policies import split_speed_suffix
+
         cfg = self.cfg
-        demo = Path(cfg.bc_controller)
+        name, suffix = split_speed_suffix(cfg.bc_controller)
+        demo = Path(name)
         if cfg.bc_episodes > 0 and demo.suffix == ".pt" and demo.is_file():
-            return teacher_provenance(demo, read_teacher(demo))
+            info = teacher_provenance(demo, read_teacher(demo))
+            return {**info, "flown": suffix} if suffix else info  # PATH+full labelled at full speed
         return None
 
     @property
@@ -375,15 +379,17 @@ class TrainingRun:
     def _dagger(self, demos: Any, stages: list, task: dict, workers: int) -> tuple[Any, list[dict]]:
         """``bc_dagger`` rounds: fly the clone, label with ``bc_controller``, refit on everything
         (``demos`` None: on the rounds' rows alone)."""
+        from psto_mj.policies import FULL_SPEED_SUFFIX
         from psto_mj.training.warm_start import collect, merge
 
         cfg, rounds = self.cfg, []
+        flier = FULL_SPEED_SUFFIX if cfg.bc_full_speed else ""
         with tempfile.TemporaryDirectory() as tmp:
             actor = Path(tmp) / "actor.pt"
             for r in range(cfg.bc_dagger):
                 save_checkpoint(actor, self.checkpoint())  # what the workers fly
                 flown = collect(
-                    str(actor),
+                    str(actor) + flier,
                     stages,
                     cfg.bc_episodes,
                     task,

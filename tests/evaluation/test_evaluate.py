@@ -161,12 +161,21 @@ def test_trained_policy_paths_load_and_run(tmp_path: Path, tiny_policies: tuple[
 
 def test_a_policy_path_at_full_speed_is_its_own_row(tmp_path: Path, tiny_policies: tuple[Path, Path]) -> None:
     _, pt = tiny_policies
-    args = ["--controller", f"{pt},{pt}+full", "--speeds", "1.0", "--obstacles", "0", "--episodes", "1"]
+    args = [
+        "--controller",
+        f"{pt},{pt}+full,{pt}+mean",
+        "--speeds",
+        "1.0",
+        "--obstacles",
+        "0",
+        "--episodes",
+        "1",
+    ]
     out = _run(tmp_path, "full", *args, *SHORT, "--workers", "1")
     rows = [r.split(",") for r in (out / "results.csv").read_text().splitlines()[1:]]
-    assert [r[0] for r in rows] == ["tiny", "tiny+full"]
+    assert [r[0] for r in rows] == ["tiny", "tiny+full", "tiny+mean"]
     run = json.loads((out / "run.json").read_text())
-    assert run["controllers"][1]["source"] == str(pt.resolve()) + "+full"
+    assert [c["source"] for c in run["controllers"][1:]] == [f"{pt.resolve()}{x}" for x in ("+full", "+mean")]
 
 
 def _usage_error(capsys: pytest.CaptureFixture, argv: list[str]) -> str:
@@ -183,6 +192,7 @@ def _usage_error(capsys: pytest.CaptureFixture, argv: list[str]) -> str:
     [
         (["--controller", "nosuch"], "--controller nosuch: unknown controller 'nosuch'"),
         (["--controller", "apf+full"], "--controller apf+full: apf+full: +full applies to a learned policy"),
+        (["--controller", "apf+mean"], "--controller apf+mean: apf+mean: +mean applies to a learned policy"),
         (["--controller", "apf", "--speeds", ""], "--speeds: empty list"),
         (["--controller", "apf", "--speeds", "0.8,,1.0"], "--speeds: empty list or empty item"),
         (["--controller", "apf", "--speeds", "fast"], "--speeds: 'fast' is not a number"),

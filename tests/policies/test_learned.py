@@ -22,10 +22,15 @@ def shipped() -> LearnedPolicy:
 
 def test_shipped_policy_is_small_and_records_its_provenance(shipped):
     assert shipped_policy_path().stat().st_size < 2_000_000
-    # The DAgger clone of the shipped teacher: one PPO iteration (the critic's warm-up) after the clone.
+    # DAgger rounds from the clone of the first teacher, labelled by the shipped teacher at full
+    # speed; one PPO iteration (the critic's warm-up) after them. It flies at full speed.
     assert shipped.meta["iteration"] == 1 and shipped.meta["samples"] == 3072
-    assert shipped.meta["teacher"]["path"] == "checkpoints/teacher_dagger/model_25.pt"
-    assert shipped.meta["teacher"]["actor_cfg"]["kind"] == "teacher"
+    assert shipped.meta["demonstrator"] == {
+        "controller": "checkpoints/teacher_tuned/model_1.pt+full",
+        "dagger_rounds": 2,
+        "init_actor": "checkpoints/student_clone/model_1.pt",
+    }
+    assert shipped.full_speed and shipped.meta["full_speed"]
     assert shipped.task_overrides["guard"]["enabled"]  # it trained behind the collision guard
     assert shipped.psto.rows == 6 and shipped.psto.cols == 120 and shipped.max_speed == pytest.approx(0.8)
 
@@ -42,16 +47,24 @@ def test_shipped_policy_is_deterministic_and_within_the_speed_limit(shipped):
         ts = env.step(a)
 
 
-def test_the_full_speed_student_flies_the_students_directions_at_the_limit(shipped):
-    full = make_controller("psto-full")
-    assert full.name == "psto-full" and full.task_overrides == shipped.task_overrides
+def test_the_shipped_student_flies_its_own_directions_at_the_limit(shipped):
+    """Its file says full speed: ``psto`` (and ``psto-full``) fly the directions of ``psto+mean``,
+    the actor's mean command, at the speed limit."""
+    mean, full = make_controller("psto+mean"), make_controller("psto-full")
+    assert shipped.full_speed and full.full_speed and not mean.full_speed
+    assert (
+        mean.name == "psto+mean"
+        and full.name == "psto-full"
+        and full.task_overrides == shipped.task_overrides
+    )
     env = make_env(2, 3, 1.0, seed=11)
-    shipped.reset(env.task.config)
-    full.reset(env.task.config)
+    for p in (shipped, mean, full):
+        p.reset(env.task.config)
     ts = env.reset()
     slower = 0
     for _ in range(20):
-        a, b = shipped.act(ts.observation), full.act(ts.observation)
+        a, b = mean.act(ts.observation), shipped.act(ts.observation)
+        np.testing.assert_array_equal(full.act(ts.observation), b)
         speed = np.linalg.norm(a, axis=1)
         np.testing.assert_allclose(np.linalg.norm(b, axis=1)[speed > 0.08], 0.8, rtol=1e-9)
         cos = np.sum(a * b, axis=1) / np.maximum(np.linalg.norm(b, axis=1) * speed, 1e-12)
@@ -69,6 +82,38 @@ def test_any_learned_controller_flies_at_full_speed_with_the_suffix():
         make_controller("pincer+full")
 
 
+def test_a_policy_file_carries_its_full_speed_setting_through_slimming_and_onnx(shipped, tmp_path):
+    """``python -m psto_mj.policies.learned CKPT OUT --full-speed`` writes a policy that flies at the
+    limit wherever it is loaded (.pt or .onnx); ``+mean`` and ``full_speed=False`` fly its mean."""
+    from psto_mj.policies.learned import main
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main([str(shipped_policy_path()), str(tmp_path / "full.pt"), "--full-speed"]) == 0
+        assert main([str(tmp_path / "full.pt"), str(tmp_path / "full.onnx")]) == 0
+        assert main([str(tmp_path / "full.pt"), str(tmp_path / "mean.pt"), "--mean-speed"]) == 0
+    full, onnx, mean = (LearnedPolicy(tmp_path / f) for f in ("full.pt", "full.onnx", "mean.pt"))
+    assert full.full_speed and onnx.full_speed and not mean.full_speed
+    assert not LearnedPolicy(tmp_path / "full.pt", full_speed=False).full_speed
+    plain = make_controller(f"{tmp_path / 'full.pt'}+mean")
+    assert plain.name == "full+mean" and not plain.full_speed
+    env = make_env(2, 3, 1.0, seed=11)
+    for p in (full, onnx, mean):
+        p.reset(env.task.config)
+    ts = env.reset()
+    for _ in range(10):
+        a, b, c = full.act(ts.observation), onnx.act(ts.observation), mean.act(ts.observation)
+        np.testing.assert_allclose(b, a, atol=1e-5)
+        moving = np.linalg.norm(c, axis=1) > 0.08
+        np.testing.assert_allclose(np.linalg.norm(a, axis=1)[moving], 0.8, rtol=1e-6)
+        np.testing.assert_array_equal(
+            c, full.act_groups({"psto": ts.observation["psto"], "proprio": ts.observation["proprio"]})
+        )
+        ts = env.step(a)
+    with pytest.raises(SystemExit):
+        main([str(tmp_path / "full.pt"), str(tmp_path / "x.pt"), "--full-speed", "--mean-speed"])
+
+
 def test_shipped_policy_closes_on_a_slow_evader(shipped, closest_approach):
     # An untrained actor and the hover controller stay at the initial 3.6 m on this episode.
     d0, closest, outcome = closest_approach(shipped)
@@ -79,7 +124,8 @@ def test_shipped_policy_onnx_export_matches_torch(shipped, tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         onnx = LearnedPolicy(shipped.export_onnx(tmp_path / "psto.onnx"))
-    assert onnx.meta["iteration"] == 1 and onnx.meta["teacher"] == shipped.meta["teacher"]
+    assert onnx.meta["iteration"] == 1 and onnx.meta["demonstrator"] == shipped.meta["demonstrator"]
+    assert onnx.full_speed
     rng = np.random.default_rng(0)
     psto = rng.uniform(0, 10, (8, 2, 6, 120)).astype(np.float32)
     psto[:, 1] = rng.uniform(0, 2, (8, 6, 120))

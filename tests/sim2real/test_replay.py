@@ -261,3 +261,31 @@ def test_a_separated_input_policy_replays_on_the_intent_vector_and_a_privileged_
                     2,
                     LearnedPolicy.untrained(0, actor_cfg=DEFAULT_BASELINE_CFGS[kind]),
                 )
+
+
+def test_a_full_speed_policy_flies_its_directions_at_the_limit_and_records_its_own_action():
+    """``command`` is what the drone would fly: the action at the speed limit for a policy whose
+    file says full speed, the action itself (clipped) otherwise; ``action`` stays the network's."""
+    from psto_mj.policies.learned import LearnedPolicy
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        runs = {
+            full: replay_log(scenes.DATA / "delays", [0, 1], 2, LearnedPolicy(full_speed=full))
+            for full in (False, True)
+        }  # the shipped student: it chases (the fixed policy of the goldens barely moves)
+    vp = LearnedPolicy().max_speed
+    mean, full = runs[False], runs[True]
+    ok = mean.valid & full.valid
+    first = np.argmax(ok.all(axis=1))  # before any command feeds back through the proprioception
+    np.testing.assert_allclose(full.action[first], mean.action[first], atol=1e-6)
+    speed = np.linalg.norm(full.action[ok], axis=-1)
+    moving = speed > 0.1 * vp
+    assert moving.sum() > 10 and (speed[moving] < vp - 0.05).any()  # the network alone is slower
+    np.testing.assert_allclose(np.linalg.norm(full.command[ok], axis=-1)[moving], vp, rtol=1e-9)
+    cos = np.sum(full.command[ok] * full.action[ok], axis=-1) / np.maximum(
+        np.linalg.norm(full.command[ok], axis=-1) * speed, 1e-12
+    )
+    np.testing.assert_allclose(cos[moving], 1.0, atol=1e-9)
+    assert np.linalg.norm(mean.command[mean.valid], axis=-1).max() <= vp + 1e-9
+    assert not np.allclose(mean.command[ok], full.command[ok])

@@ -213,3 +213,33 @@ def test_a_continued_clone_refits_on_its_predecessors_rows_and_its_own(tmp_path)
         make_config("student", teacher_checkpoint=str(teacher_path), bc_rows=str(first / ROWS_FILE))
     with pytest.raises(ConfigError, match="bc_keep_rows"):
         offline_dagger_config(teacher_path, init_actor=str(first), bc_dagger=0, bc_keep_rows=True)
+
+
+def test_dagger_rounds_at_full_speed_fly_the_clone_so_and_name_a_full_speed_labeller_as_teacher(
+    tmp_path, monkeypatch
+):
+    """``bc_full_speed``: the clone flies its rounds as ``PATH+full`` (tested in
+    tests/policies/test_learned.py), and a ``PATH+full`` labeller is still the run's teacher,
+    recorded as flown at full speed."""
+    import psto_mj.training.warm_start as warm_start
+
+    flown: list[tuple[str, str]] = []
+    collect = warm_start.collect
+
+    def recording(controller, *args, **kwargs):
+        flown.append((controller, kwargs.get("labeler", "")))
+        return collect(controller, *args, **kwargs)
+
+    monkeypatch.setattr(warm_start, "collect", recording)
+    teacher_path = random_teacher(tmp_path / "teacher.pt")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        init = str(LearnedPolicy.untrained(3).save(tmp_path / "init.pt"))
+    for full in (False, True):
+        cfg = offline_dagger_config(f"{teacher_path}+full", init_actor=init, bc_full_speed=full, bc_epochs=2)
+        train(cfg, tmp_path / f"full_{full}", quiet=True)
+        ckpt, _ = load_checkpoint(tmp_path / f"full_{full}")
+        assert ckpt["teacher"]["path"] == str(teacher_path) and ckpt["teacher"]["flown"] == "+full"
+    (mean, mean_label), (fast, fast_label) = flown
+    assert mean.endswith("actor.pt") and fast.endswith("actor.pt+full")  # the round's clone, at full speed
+    assert mean_label == fast_label == f"{teacher_path}+full"
