@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from psto_mj.control.controllers import at_speed_limit
+from psto_mj.control.controllers import at_speed_limit, clip_speed
 from psto_mj.perception.psto import PSTOConfig
 from psto_mj.policies.actor import actor_obs_example
 from psto_mj.policies.base import GROUP_KEYS, Controller
@@ -514,9 +514,14 @@ class LearnedPolicy(Controller):
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         action = self.act_groups({g: obs.get(GROUP_KEYS[g]) for g in self.obs_groups})
         if not self.full_speed:
-            return action
+            return action  # the task clips it to its speed limit
         config = getattr(self, "config", None)  # reset() gives the task's limit; else the actor's
-        return at_speed_limit(action, config.pursuer_max_speed if config else self.max_speed)
+        return self.flown(action, config.pursuer_max_speed if config else self.max_speed)
+
+    def flown(self, action: np.ndarray, max_speed: float) -> np.ndarray:
+        """The commands the drones fly for the actor's output ``action`` (..., 2): at the speed
+        limit in its direction with :attr:`full_speed`, else clipped to it."""
+        return (at_speed_limit if self.full_speed else clip_speed)(action, max_speed)
 
     def save(self, path: str | Path) -> Path:
         """Write the actor alone (weights, architecture, encoder configuration, provenance): the

@@ -51,6 +51,13 @@ def yaw_from_quat(quat: np.ndarray) -> np.ndarray:
     return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
+def heading_to_world(v: np.ndarray, yaw: np.ndarray | float) -> np.ndarray:
+    """Planar vectors (..., 2) in the heading frame of drones with yaw ``yaw`` (...), in world x / y."""
+    v = np.asarray(v, dtype=np.float64)
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
+
+
 def world_to_body(points: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     """The paper's eq. (5): ``R^T (p - p_i)`` for world points (..., K, 3).
 

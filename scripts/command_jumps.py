@@ -16,7 +16,7 @@ import argparse
 
 import numpy as np
 
-from psto_mj.geometry import yaw_from_quat
+from psto_mj.geometry import heading_to_world, yaw_from_quat
 from psto_mj.policies import make_controller
 from psto_mj.policies.rollout import run_episode
 from psto_mj.tasks import make_env
@@ -33,11 +33,7 @@ def jumps(
 
     def record(env, ts, action) -> None:
         if action is not None:
-            yaw = np.array([yaw_from_quat(q) for q in last["quat"]])
-            c, s = np.cos(yaw), np.sin(yaw)
-            world = np.stack(
-                [c * action[:, 0] - s * action[:, 1], s * action[:, 0] + c * action[:, 1]], axis=1
-            )
+            world = heading_to_world(action, yaw_from_quat(last["quat"]))
             if "world" in last:
                 changes.append(((world - last["world"]) / env.task.config.pursuer_max_speed) ** 2)
             last["world"] = world

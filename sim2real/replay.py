@@ -58,7 +58,6 @@ import numpy as np
 
 from psto_mj.cli import flag_error
 from psto_mj.comms import LinkConfig, SharedStateEstimator, TrackerConfig
-from psto_mj.control.controllers import at_speed_limit, clip_speed
 from psto_mj.geometry import quat_to_mat
 from psto_mj.perception.boundary import cast_boundary
 from psto_mj.perception.pipeline import IntentEncoder, intent_vector, proprio_vector
@@ -207,8 +206,8 @@ def replay_log(
     without one. ``topics``: a profile name, a YAML file or a :class:`TopicProfile`; ``twist_frame``,
     ``lidar_offset`` (3 or 6 numbers; None: the profile's default), ``extrinsics_from_tf`` and
     ``align_clocks`` as the CLI flags (:func:`~psto_mj.sim2real.profiles.resolve_team`).
-    ``policy``: a LearnedPolicy (or anything with ``act_arrays``, ``psto`` and ``max_speed``), a policy
-    file, or None for :func:`load_policy`'s default. ``predictor``: ``cv`` or ``lstm``; None takes the
+    ``policy``: a LearnedPolicy (or anything with ``act_arrays``, ``flown``, ``psto`` and ``max_speed``), a
+    policy file, or None for :func:`load_policy`'s default. ``predictor``: ``cv`` or ``lstm``; None takes the
     one the policy was trained with when its checkpoint says, else the simulator's default
     (``TaskConfig.predictor``).
     ``rate_hz`` defaults to the policy's rate, 1 / ``policy.psto.step_dt`` (its predictions are in policy
@@ -395,9 +394,7 @@ def _step(
         action = np.asarray(policy.act_arrays(psto, proprio, intent=intent), np.float64)
     else:
         action = np.asarray(policy.act_arrays(psto, proprio), np.float64)
-    # What the drones would fly: a policy whose file says full speed is flown at the limit.
-    fly = at_speed_limit if getattr(policy, "full_speed", False) else clip_speed
-    command = fly(action, float(policy.max_speed))
+    command = policy.flown(action, float(policy.max_speed))  # what the drones would fly
     ok = frame.replayed & frame.known & frame.fresh
     # Never a non-finite number in a valid row, whatever reached the encoder or the policy.
     finite = np.isfinite(action).all(axis=1) & np.isfinite(proprio).all(axis=1)

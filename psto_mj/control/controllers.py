@@ -21,6 +21,7 @@ import numpy as np
 
 from psto_mj.control.config import GRAVITY, YAW_MODES, AirframeParams, ControllerConfig, pack_params
 from psto_mj.control.kernel import KernelState, cascade, flight_step
+from psto_mj.geometry import heading_to_world
 
 __all__ = [
     "GRAVITY",
@@ -93,9 +94,7 @@ class CascadedController:
         if frame == "world":
             self.v_ref[sel] = v_xy
         elif frame == "heading":
-            c, s = np.cos(yaw), np.sin(yaw)
-            self.v_ref[sel, 0] = c * v_xy[:, 0] - s * v_xy[:, 1]
-            self.v_ref[sel, 1] = s * v_xy[:, 0] + c * v_xy[:, 1]
+            self.v_ref[sel] = heading_to_world(v_xy, yaw)
         else:
             raise ValueError(f"frame must be 'heading' or 'world', got {frame!r}")
 

@@ -23,7 +23,6 @@ from typing import Any
 import numpy as np
 
 from psto_mj.cli import add_override_flag, fail, parse_assignments, parse_list
-from psto_mj.control.controllers import at_speed_limit, clip_speed
 from psto_mj.policies.compat import PolicyLoadError
 from psto_mj.policies.learned import LearnedPolicy
 from psto_mj.tasks import make_config
@@ -55,8 +54,7 @@ def imitation_error(
     vp = make_config(stage.team_size, stage.obstacles[0], stage.speed[0], **overrides).pursuer_max_speed
     groups = {"psto": demos.psto.astype(np.float32), "proprio": demos.proprio}
     groups.update(critic=demos.critic, intent=demos.intent)
-    fly = at_speed_limit if policy.full_speed else clip_speed  # the commands as the student flies them
-    act = fly(policy.act_groups(groups), vp)
+    act = policy.flown(policy.act_groups(groups), vp)  # the commands as the student flies them
     label = demos.action.astype(np.float64)
     norms = np.linalg.norm(act, axis=1) * np.linalg.norm(label, axis=1)
     cos = np.sum(act * label, axis=1) / np.maximum(norms, 1e-9)

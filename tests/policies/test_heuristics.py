@@ -265,3 +265,16 @@ def test_flat_parameters_round_trip_and_bad_ones_are_named():
         make_controller('hover@{"a": 1}')
     with pytest.raises(ValueError, match="unreadable"):
         make_controller("apf@/no/such/file.json")
+
+
+def test_heading_to_world_undoes_world_to_heading_per_drone():
+    """The vectorised rotation the flight stack and the diagnostics use, against the heuristics'
+    own world-to-heading one, drone by drone."""
+    from psto_mj.geometry import heading_to_world
+    from psto_mj.policies.base import world_to_heading
+
+    rng = np.random.default_rng(4)
+    v, yaw = rng.normal(size=(5, 2)), rng.uniform(-math.pi, math.pi, 5)
+    back = np.array([world_to_heading(w, y) for w, y in zip(heading_to_world(v, yaw), yaw, strict=True)])
+    np.testing.assert_allclose(back, v, atol=1e-12)
+    np.testing.assert_allclose(heading_to_world([1.0, 0.0], math.pi / 2), [0.0, 1.0], atol=1e-12)
