@@ -228,10 +228,13 @@ def demonstrator_provenance(train: dict[str, Any] | None) -> dict[str, Any] | No
     init = train.get("init_actor", "")
     if init and train.get("bc_dagger", 0) <= 0:
         return None  # an init actor replaces the warm start unless rounds start from it
+    stage_controllers = list(train.get("bc_stage_controllers") or ())
     return {
         "controller": train["bc_controller"],
         "dagger_rounds": int(train.get("bc_dagger", 0)),
         **({"init_actor": init} if init else {}),
+        # per stage, "" where bc_controller demonstrated
+        **({"stage_controllers": stage_controllers} if stage_controllers else {}),
     }
 
 

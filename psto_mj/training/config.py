@@ -127,6 +127,10 @@ class TrainConfig:
     bc_epochs: int = 8
     bc_stages: int = 5
     """The demonstrations cycle through the first ``bc_stages`` curriculum stages."""
+    bc_stage_controllers: tuple[str, ...] = ()
+    """One demonstrator per warm-start stage (the first ``bc_stages``), flying and labelling that
+    stage's episodes in place of ``bc_controller`` ("" keeps it): a slow planner's labels where
+    teams are large, say, and a policy file's elsewhere. () for ``bc_controller`` everywhere."""
     bc_task: dict | None = None
     """TaskConfig overrides of the demonstration worlds (None: ``task``'s). The teacher trains
     without LiDAR but clones a heuristic that needs it to see obstacles."""
@@ -191,6 +195,15 @@ class TrainConfig:
         check_real(owner, "bc_kappa", self.bc_kappa, 2.0, 1000.0, lo_open=True)
         check_bool(owner, "bc_keep_rows", self.bc_keep_rows)
         check_bool(owner, "bc_full_speed", self.bc_full_speed)
+        stages = min(max(1, self.bc_stages), len(self.stages))
+        bad = not isinstance(self.bc_stage_controllers, tuple) or not all(
+            isinstance(c, str) for c in self.bc_stage_controllers
+        )
+        if bad or len(self.bc_stage_controllers) not in (0, stages):
+            requirement = (
+                f"empty or {stages} demonstrator specs, one per warm-start stage ('' for bc_controller)"
+            )
+            fail(owner, "bc_stage_controllers", requirement, self.bc_stage_controllers)
         if not isinstance(self.bc_rows, str):
             fail(owner, "bc_rows", "a demonstrations file's path or empty", self.bc_rows)
         if (self.bc_rows or self.bc_keep_rows) and demonstrator_provenance(dataclasses.asdict(self)) is None:
@@ -213,6 +226,11 @@ class TrainConfig:
         apply_overrides(TaskConfig(), self.task)  # validates the task overrides
         if self.bc_task is not None:
             apply_overrides(TaskConfig(), self.bc_task)
+
+    def stage_controllers(self) -> list[str]:
+        """The demonstrator of each warm-start stage's episodes."""
+        stages = min(max(1, self.bc_stages), len(self.stages))
+        return [c or self.bc_controller for c in self.bc_stage_controllers] or [self.bc_controller] * stages
 
     def demonstration_task(self) -> dict:
         """TaskConfig overrides of the warm start's worlds: ``bc_task``, else ``task``."""
@@ -404,9 +422,10 @@ BEFORE_OPTION: dict[str, Any] = {
     "backend": "local",
     "bootstrap_time_limit": True,
     "replay": 0.0,
+    "bc_stage_controllers": (),
 }
 """How training behaved before each of these TrainConfig fields existed."""
-TUPLE_FIELDS = ("critic_hidden", "stages")
+TUPLE_FIELDS = ("critic_hidden", "stages", "bc_stage_controllers")
 """TrainConfig fields that are tuples (JSON, in config.json, checkpoints and --set, has lists)."""
 
 
@@ -429,6 +448,6 @@ def config_from_checkpoint(saved: dict[str, Any], **overrides: Any) -> TrainConf
     """The TrainConfig a checkpoint recorded (``train_config``), with ``overrides`` (None: keep)."""
     # Options added after a checkpoint was written take the value that checkpoint was trained with.
     values = {**BEFORE_OPTION, **saved}
-    values.update({name: tuple(saved[name]) for name in TUPLE_FIELDS})
+    values.update({name: tuple(values[name]) for name in TUPLE_FIELDS})
     values.update({k: v for k, v in overrides.items() if v is not None})
     return TrainConfig(**values)

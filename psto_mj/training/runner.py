@@ -356,7 +356,14 @@ class TrainingRun:
         demos, stats = rows, {}
         if demonstrate:
             flown = collect(
-                cfg.bc_controller, stages, cfg.bc_episodes, task, workers, cfg.seed, cfg.gamma, not self.quiet
+                cfg.stage_controllers(),
+                stages,
+                cfg.bc_episodes,
+                task,
+                workers,
+                cfg.seed,
+                cfg.gamma,
+                not self.quiet,
             )
             demos = flown if rows is None else merge([rows, flown])
             stats = self._clone(demos)
@@ -367,6 +374,8 @@ class TrainingRun:
             stats = {k: v for k, v in rounds[-1].items() if k not in ("round", "capture_rate")}
             stats["init_actor"] = cfg.init_actor
         stats.update(samples=len(demos), seconds=round(time.time() - t0, 1), controller=cfg.bc_controller)
+        if cfg.bc_stage_controllers:
+            stats["stage_controllers"] = cfg.stage_controllers()
         if rows is not None:
             stats.update(rows_from=cfg.bc_rows, rows_loaded=len(rows))
         if rounds:
@@ -377,7 +386,7 @@ class TrainingRun:
                 save_rows(demos, self.out / ROWS_FILE)
 
     def _dagger(self, demos: Any, stages: list, task: dict, workers: int) -> tuple[Any, list[dict]]:
-        """``bc_dagger`` rounds: fly the clone, label with ``bc_controller``, refit on everything
+        """``bc_dagger`` rounds: fly the clone, label with each stage's demonstrator, refit on everything
         (``demos`` None: on the rounds' rows alone)."""
         from psto_mj.policies import FULL_SPEED_SUFFIX
         from psto_mj.training.warm_start import collect, merge
@@ -397,7 +406,7 @@ class TrainingRun:
                     cfg.seed + 1 + r,
                     cfg.gamma,
                     not self.quiet,
-                    labeler=cfg.bc_controller,
+                    labeler=cfg.stage_controllers(),
                 )
                 demos = flown if demos is None else merge([demos, flown])
                 fit = self._clone(demos)

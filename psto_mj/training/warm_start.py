@@ -13,6 +13,7 @@ of the heuristic's own episodes never sees the states its own errors lead to.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -114,7 +115,7 @@ def _collect_episode(args: tuple) -> dict[str, Any]:
 
 
 def collect(
-    controller: str,
+    controller: str | Sequence[str],
     stages: list[Stage],
     episodes: int,
     overrides: dict[str, Any],
@@ -122,19 +123,29 @@ def collect(
     seed: int,
     gamma: float,
     progress: bool = True,
-    labeler: str = "",
+    labeler: str | Sequence[str] = "",
 ) -> Demonstrations:
     """Run ``episodes`` episodes of ``controller`` (a heuristic's name or a policy file), cycling
     through ``stages``, in ``workers`` processes (0 or 1: in this one); episode ``i`` has the seed
     ``seed * 100_003 + i`` wherever it runs. The actions are the controller's own, or with
     ``labeler`` what that controller would have done in each visited state (DAgger); the returns
-    are always those of the episodes flown."""
+    are always those of the episodes flown. ``controller`` and ``labeler`` may each be one spec per
+    stage instead of one for all."""
     from tqdm import tqdm
 
-    jobs = [
-        (controller, stages[i % len(stages)], overrides, seed * 100_003 + i, gamma, labeler)
-        for i in range(episodes)
-    ]
+    def of_stage(spec: str | Sequence[str], k: int) -> str:
+        if isinstance(spec, str):
+            return spec
+        if len(spec) != len(stages):
+            raise ValueError(f"{len(spec)} demonstrator specs for {len(stages)} stages")
+        return spec[k]
+
+    jobs = []
+    for i in range(episodes):
+        k = i % len(stages)
+        jobs.append(
+            (of_stage(controller, k), stages[k], overrides, seed * 100_003 + i, gamma, of_stage(labeler, k))
+        )
     # In this process, torch keeps the learner's thread count.
     init = single_threaded_torch if workers > 1 else None
     try:

@@ -242,4 +242,42 @@ def test_dagger_rounds_at_full_speed_fly_the_clone_so_and_name_a_full_speed_labe
         assert ckpt["teacher"]["path"] == str(teacher_path) and ckpt["teacher"]["flown"] == "+full"
     (mean, mean_label), (fast, fast_label) = flown
     assert mean.endswith("actor.pt") and fast.endswith("actor.pt+full")  # the round's clone, at full speed
-    assert mean_label == fast_label == f"{teacher_path}+full"
+    assert mean_label == fast_label == [f"{teacher_path}+full"]  # one stage, its labeller
+
+
+def test_dagger_rounds_label_each_stage_with_its_own_demonstrator(tmp_path, monkeypatch):
+    """``bc_stage_controllers``: the rounds hand each stage's labeller to the collection, the run
+    records them in ``warm_start.json`` and the policy's provenance, and the teacher file labels
+    the stage left at ""."""
+    import json
+
+    import psto_mj.training.warm_start as warm_start
+
+    labels: list = []
+    collect = warm_start.collect
+
+    def recording(controller, *args, **kwargs):
+        labels.append(kwargs.get("labeler"))
+        return collect(controller, *args, **kwargs)
+
+    monkeypatch.setattr(warm_start, "collect", recording)
+    teacher_path = random_teacher(tmp_path / "teacher.pt")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        init = str(LearnedPolicy.untrained(3).save(tmp_path / "init.pt"))
+    two = {"team_size": 2, "speed": (1.0, 1.0), "obstacles": (3, 3), "capture_radius": 1.4}
+    three = {**two, "team_size": 3, "obstacles": (0, 0)}
+    cfg = offline_dagger_config(
+        teacher_path,
+        init_actor=init,
+        bc_epochs=2,
+        bc_stages=2,
+        stages=(two, three),
+        bc_stage_controllers=("", "pincer"),
+    )
+    train(cfg, tmp_path / "run", quiet=True)
+    assert labels == [[str(teacher_path), "pincer"]]
+    stats = json.loads((tmp_path / "run" / "warm_start.json").read_text())
+    assert stats["stage_controllers"] == [str(teacher_path), "pincer"]
+    slim = LearnedPolicy(tmp_path / "run" / "latest.pt")
+    assert slim.meta["demonstrator"]["stage_controllers"] == ["", "pincer"]

@@ -18,6 +18,7 @@ from psto_mj.training.checkpoints import load_checkpoint
 from psto_mj.training.config import config_from_checkpoint, make_config, parse_settings
 from psto_mj.training.curriculum import Curriculum, Stage
 from psto_mj.training.vecenv import PursuitVecEnv
+from psto_mj.validation import ConfigError
 
 FAST = {"perception": True, "episode_steps": 40}
 
@@ -229,6 +230,36 @@ def test_value_clipping_is_off_by_default_and_old_checkpoints_keep_theirs():
     old = config_from_checkpoint(saved)
     assert old.clipped_value_loss is True and old.schedule == "adaptive"
     assert config_from_checkpoint(saved, clipped_value_loss=False).clipped_value_loss is False
+
+
+def test_stage_demonstrators_fill_in_bc_controller_and_are_checked():
+    stages = [
+        dataclasses.asdict(s) for s in (Stage(2, (1.0, 1.0), (0, 3), 1.4), Stage(3, (2.0, 2.0), (6, 6), 1.4))
+    ]
+    cfg = make_config(
+        "smoke",
+        bc_controller="pincer",
+        bc_stages=2,
+        stages=tuple(stages),
+        **parse_settings(['bc_stage_controllers=["", "lookahead"]']),
+    )
+    assert cfg.bc_stage_controllers == ("", "lookahead")
+    assert cfg.stage_controllers() == ["pincer", "lookahead"]
+    assert make_config("smoke", bc_controller="pincer", bc_stages=2).stage_controllers() == ["pincer"] * 2
+    # Only as many stages as the curriculum has take part in the warm start.
+    assert make_config("smoke", bc_controller="pincer", bc_stages=9).stage_controllers() == ["pincer"] * len(
+        make_config("smoke").stages
+    )
+    for bad in (("lookahead",), ("", "", "apf"), ("", 3)):
+        with pytest.raises(ConfigError, match="bc_stage_controllers must be empty or 2 demonstrator specs"):
+            make_config(
+                "smoke", bc_controller="pincer", bc_stages=2, stages=tuple(stages), bc_stage_controllers=bad
+            )
+    saved = json.loads(json.dumps(dataclasses.asdict(cfg)))
+    # JSON's list comes back as a tuple
+    assert config_from_checkpoint(saved).bc_stage_controllers == ("", "lookahead")
+    del saved["bc_stage_controllers"]  # a checkpoint from before the option
+    assert config_from_checkpoint(saved).stage_controllers() == ["pincer", "pincer"]
 
 
 def test_curriculum_advances_on_success_rate_and_keeps_its_state():

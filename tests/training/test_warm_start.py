@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from psto_mj.policies import make_controller
 from psto_mj.policies.rollout import run_episode
@@ -37,6 +38,22 @@ def test_dagger_labels_the_states_the_other_controller_flies_into():
     pincer.reset(env.task.config)
     np.testing.assert_allclose(labelled.action[:2], pincer.act(states[0]), atol=1e-6)
     assert np.abs(labelled.action).max() > 0.5  # it chases; hover does not
+
+
+def test_each_stage_can_have_its_own_labeller():
+    """Per-stage specs: episodes cycle through the stages, and each is labelled by its stage's
+    demonstrator (hover labels zeros, the pincer chases); a list of the wrong length is refused."""
+    other = Stage(team_size=2, speed=(1.2, 1.2), obstacles=(0, 0), capture_radius=1.4)
+    stages = [STAGE, other]
+    mixed = collect("hover", stages, 2, TASK, 0, 5, 0.99, progress=False, labeler=["hover", "pincer"])
+    pincer = collect("hover", stages, 2, TASK, 0, 5, 0.99, progress=False, labeler="pincer")
+    rows = 2 * 30  # an episode's: two pursuers, 30 steps, hover never catches
+    np.testing.assert_array_equal(mixed.action[:rows], 0.0)
+    assert np.abs(pincer.action[:rows]).max() > 0.5
+    np.testing.assert_array_equal(mixed.action[rows:], pincer.action[rows:])
+    np.testing.assert_array_equal(mixed.critic, pincer.critic)  # the same flights
+    with pytest.raises(ValueError, match="1 demonstrator specs for 2 stages"):
+        collect("hover", stages, 2, TASK, 0, 5, 0.99, progress=False, labeler=["pincer"])
 
 
 def test_merged_demonstrations_keep_every_row_in_order():
