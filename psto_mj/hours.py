@@ -119,7 +119,7 @@ def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
     lineages = list(dict.fromkeys(r["lineage"] for r in rows))
     fig, axes = plt.subplots(1, len(conds), figsize=(4.6 * len(conds), 3.6), squeeze=False, sharey=True)
     for ax, (speed, obst) in zip(axes[0], conds, strict=True):
-        for name in lineages:
+        for i, name in enumerate(lineages):
             sel = [
                 r
                 for r in rows
@@ -130,7 +130,9 @@ def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
             y = 100 * np.array([float(r["success_rate"]) for r in sel])
             lo = 100 * np.array([float(r["sr_ci_low"]) for r in sel])
             hi = 100 * np.array([float(r["sr_ci_high"]) for r in sel])
-            ax.errorbar(x, y, yerr=[y - lo, hi - y], marker="o", ms=4, capsize=2, label=name)
+            # Past ten lineages the colours repeat: the markers and lines tell them apart.
+            style = {"color": f"C{i % 10}", "marker": "os^"[i // 10 % 3], "ls": ("-", "--", ":")[i // 10 % 3]}
+            ax.errorbar(x, y, yerr=[y - lo, hi - y], ms=4, capsize=2, label=name, **style)
         ax.set_title(f"evader {speed:g} m/s, {obst} obstacles (2 vs 1)")
         ax.set_xlabel("training wall-clock (h, this machine)")
         ax.set_ylim(0, 102)

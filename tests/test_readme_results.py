@@ -113,6 +113,17 @@ SHIPPED_TABLE_II = (
     "teacher=results/table2_teacher_tuned/results.csv",
     "first student=results/table2_student/results.csv",
 )
+PLANNER_2V1 = (
+    "psto=results/student_la_2v1/results.csv",
+    "psto seed 2=results/student_la_2v1_seed2/results.csv",
+    "full-speed student=results/shipped_2v1/results.csv",
+    "full-speed student seed 2=results/student_tfull_2v1_seed2/results.csv",
+)
+PLANNER_TABLE_II = (
+    "psto=results/table2_student_la/results.csv",
+    "full-speed student=results/table2_shipped/results.csv",
+    "teacher=results/table2_teacher_tuned/results.csv",
+)
 LOOKAHEAD_TABLE_II = (
     "lookahead=results/table2_lookahead/results.csv",
     "tuned pincer=results/table2_pincer_tuned/results.csv",
@@ -215,6 +226,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         (TFULL_2V1_SEED2, 20),
         (SHIPPED_2V1, 20),
         (SHIPPED_TABLE_II, 9),
+        (PLANNER_2V1, 20),
+        (PLANNER_TABLE_II, 9),
     ],
     ids=[
         "2v1",
@@ -240,6 +253,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         "tfull-2v1-seed2",
         "shipped-2v1",
         "shipped-table-ii",
+        "planner-2v1",
+        "planner-table-ii",
     ],
 )
 def test_readme_targets_tables_are_the_committed_results(runs, cells):

@@ -22,13 +22,16 @@ def shipped() -> LearnedPolicy:
 
 def test_shipped_policy_is_small_and_records_its_provenance(shipped):
     assert shipped_policy_path().stat().st_size < 2_000_000
-    # DAgger rounds from the clone of the first teacher, labelled by the shipped teacher at full
-    # speed; one PPO iteration (the critic's warm-up) after them. It flies at full speed.
+    # Two DAgger rounds from the full-speed teacher's student, labelled by the shipped teacher at
+    # full speed where two pursuers fly and by the lookahead planner where three or four do; one
+    # PPO iteration (the critic's warm-up) after them. It flies at full speed.
     assert shipped.meta["iteration"] == 1 and shipped.meta["samples"] == 3072
+    planner = "lookahead@checkpoints/teacher_lookahead_m2/lookahead.json"
     assert shipped.meta["demonstrator"] == {
         "controller": "checkpoints/teacher_tuned/model_1.pt+full",
         "dagger_rounds": 2,
-        "init_actor": "checkpoints/student_clone/model_1.pt",
+        "init_actor": "checkpoints/student_tfull/model_1.pt",
+        "stage_controllers": ["", "", planner, planner],
     }
     assert shipped.full_speed and shipped.meta["full_speed"]
     assert shipped.task_overrides["guard"]["enabled"]  # it trained behind the collision guard
