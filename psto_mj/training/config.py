@@ -195,7 +195,7 @@ class TrainConfig:
         check_real(owner, "bc_kappa", self.bc_kappa, 2.0, 1000.0, lo_open=True)
         check_bool(owner, "bc_keep_rows", self.bc_keep_rows)
         check_bool(owner, "bc_full_speed", self.bc_full_speed)
-        stages = min(max(1, self.bc_stages), len(self.stages))
+        stages = self.warm_start_stages()
         bad = not isinstance(self.bc_stage_controllers, tuple) or not all(
             isinstance(c, str) for c in self.bc_stage_controllers
         )
@@ -227,10 +227,14 @@ class TrainConfig:
         if self.bc_task is not None:
             apply_overrides(TaskConfig(), self.bc_task)
 
+    def warm_start_stages(self) -> int:
+        """How many curriculum stages the warm start's episodes cycle through."""
+        return min(max(1, self.bc_stages), len(self.stages))
+
     def stage_controllers(self) -> list[str]:
         """The demonstrator of each warm-start stage's episodes."""
-        stages = min(max(1, self.bc_stages), len(self.stages))
-        return [c or self.bc_controller for c in self.bc_stage_controllers] or [self.bc_controller] * stages
+        given = [c or self.bc_controller for c in self.bc_stage_controllers]
+        return given or [self.bc_controller] * self.warm_start_stages()
 
     def demonstration_task(self) -> dict:
         """TaskConfig overrides of the warm start's worlds: ``bc_task``, else ``task``."""

@@ -326,7 +326,8 @@ class TrainingRun:
         cfg = self.cfg
         name, suffix = split_speed_suffix(cfg.bc_controller)
         demo = Path(name)
-        if cfg.bc_episodes > 0 and demo.suffix == ".pt" and demo.is_file():
+        used = cfg.bc_controller in cfg.stage_controllers()  # not when every stage has its own
+        if used and cfg.bc_episodes > 0 and demo.suffix == ".pt" and demo.is_file():
             info = teacher_provenance(demo, read_teacher(demo))
             return {**info, "flown": suffix} if suffix else info  # PATH+full labelled at full speed
         return None
@@ -347,7 +348,7 @@ class TrainingRun:
 
         cfg = self.cfg
         t0 = time.time()
-        stages = list(self.curriculum.stages[: max(1, cfg.bc_stages)])
+        stages = list(self.curriculum.stages[: cfg.warm_start_stages()])
         # On Ray the simulation actors hold the CPUs they need (idle now, but reserved): the
         # demonstrations, a few hundred episodes once, run on this machine's processes (their
         # seeds do not depend on where they run).

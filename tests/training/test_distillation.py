@@ -267,17 +267,27 @@ def test_dagger_rounds_label_each_stage_with_its_own_demonstrator(tmp_path, monk
         init = str(LearnedPolicy.untrained(3).save(tmp_path / "init.pt"))
     two = {"team_size": 2, "speed": (1.0, 1.0), "obstacles": (3, 3), "capture_radius": 1.4}
     three = {**two, "team_size": 3, "obstacles": (0, 0)}
-    cfg = offline_dagger_config(
-        teacher_path,
-        init_actor=init,
-        bc_epochs=2,
-        bc_stages=2,
-        stages=(two, three),
-        bc_stage_controllers=("", "pincer"),
-    )
-    train(cfg, tmp_path / "run", quiet=True)
+
+    def run(name: str, controllers: tuple[str, str]):
+        cfg = offline_dagger_config(
+            teacher_path,
+            init_actor=init,
+            bc_epochs=2,
+            bc_stages=2,
+            stages=(two, three),
+            bc_stage_controllers=controllers,
+        )
+        train(cfg, tmp_path / name, quiet=True)
+        return load_checkpoint(tmp_path / name)[0]
+
+    ckpt = run("run", ("", "pincer"))
     assert labels == [[str(teacher_path), "pincer"]]
     stats = json.loads((tmp_path / "run" / "warm_start.json").read_text())
     assert stats["stage_controllers"] == [str(teacher_path), "pincer"]
     slim = LearnedPolicy(tmp_path / "run" / "latest.pt")
     assert slim.meta["demonstrator"]["stage_controllers"] == ["", "pincer"]
+    assert ckpt["teacher"]["path"] == str(teacher_path)  # it labelled the stage left at ""
+    # With a demonstrator for every stage the teacher file labels nothing, and is not recorded.
+    ckpt = run("own", ("pincer", "pincer"))
+    assert labels[-1] == ["pincer", "pincer"]
+    assert not ckpt.get("teacher")
