@@ -32,8 +32,10 @@ else
   # requirements.lock pins every package the tests passed with (torch's CPU wheel included);
   # regenerate it with scripts/lock.sh.
   if ! python -m pip install -q -r requirements.lock; then
-    echo "[setup] could not install requirements.lock. torch==2.13.0+cpu is PyTorch's CPU wheel:" >&2
-    echo "[setup] point pip at it (PIP_FIND_LINKS=DIR, or --extra-index-url of PyTorch's CPU index)" >&2
+    # pip's own error is printed above it: a full disk or a lost network fails here too.
+    echo "[setup] could not install requirements.lock (pip's error is above)." >&2
+    echo "[setup] If pip found no torch==2.13.0+cpu, that is PyTorch's CPU wheel: point pip at it" >&2
+    echo "[setup] (PIP_FIND_LINKS=DIR, or --extra-index-url of PyTorch's CPU index)" >&2
     exit 1
   fi
   python -m pip install -q --no-deps -e .
