@@ -133,19 +133,18 @@ def collect(
     stage instead of one for all."""
     from tqdm import tqdm
 
-    def of_stage(spec: str | Sequence[str], k: int) -> str:
-        if isinstance(spec, str):
-            return spec
-        if len(spec) != len(stages):
-            raise ValueError(f"{len(spec)} demonstrator specs for {len(stages)} stages")
-        return spec[k]
+    def per_stage(spec: str | Sequence[str]) -> list[str]:
+        specs = [spec] * len(stages) if isinstance(spec, str) else list(spec)
+        if len(specs) != len(stages):
+            raise ValueError(f"{len(specs)} demonstrator specs for {len(stages)} stages")
+        return specs
 
-    jobs = []
-    for i in range(episodes):
-        k = i % len(stages)
-        jobs.append(
-            (of_stage(controller, k), stages[k], overrides, seed * 100_003 + i, gamma, of_stage(labeler, k))
-        )
+    fliers, labelers = per_stage(controller), per_stage(labeler)  # resolved once, not per episode
+    n = len(stages)
+    jobs = [
+        (fliers[i % n], stages[i % n], overrides, seed * 100_003 + i, gamma, labelers[i % n])
+        for i in range(episodes)
+    ]
     # In this process, torch keeps the learner's thread count.
     init = single_threaded_torch if workers > 1 else None
     try:

@@ -26,6 +26,30 @@ def random_teacher(path):
     return policy.save(path)
 
 
+def recorded_collect(monkeypatch) -> list[tuple]:
+    """Record the controller and labeller of each warm-start ``collect`` call (it still collects)."""
+    import psto_mj.training.warm_start as warm_start
+
+    calls: list[tuple] = []
+    collect = warm_start.collect
+
+    def recording(controller, *args, **kwargs):
+        calls.append((controller, kwargs.get("labeler", "")))
+        return collect(controller, *args, **kwargs)
+
+    monkeypatch.setattr(warm_start, "collect", recording)
+    return calls
+
+
+def teacher_and_init(tmp_path) -> tuple:
+    """A random teacher file and an untrained PSTO actor file (its path as a string)."""
+    teacher_path = random_teacher(tmp_path / "teacher.pt")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        init = str(LearnedPolicy.untrained(3).save(tmp_path / "init.pt"))
+    return teacher_path, init
+
+
 def held_out_error(student: LearnedPolicy, teacher: LearnedPolicy) -> float:
     """Mean squared action difference on states of episodes the run never saw (seed 99)."""
     env = make_env(2, 3, 1.0, seed=99, episode_steps=40)
@@ -97,10 +121,7 @@ def test_a_student_starts_from_its_init_actor_and_acts_on_its_mean(tmp_path):
     from psto_mj.policies.compat import PolicyLoadError
     from psto_mj.training.runner import TrainingRun
 
-    teacher_path = random_teacher(tmp_path / "teacher.pt")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        init_path = LearnedPolicy.untrained(3).save(tmp_path / "init.pt")
+    teacher_path, init_path = teacher_and_init(tmp_path)
     base = {"teacher_checkpoint": str(teacher_path), "num_envs": 12, "workers": 0, "steps_per_env": 8}
     run = TrainingRun(make_config("student", init_actor=str(init_path), **base), None, quiet=True)
     try:
@@ -158,10 +179,7 @@ def test_dagger_rounds_from_an_init_actor_learn_the_teacher_from_the_actors_own_
     actor flies, the teacher labels, and the refit on those rows alone halves its held-out error."""
     import json
 
-    teacher_path = random_teacher(tmp_path / "teacher.pt")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        init_path = LearnedPolicy.untrained(3).save(tmp_path / "init.pt")
+    teacher_path, init_path = teacher_and_init(tmp_path)
     out = tmp_path / "rounds"
     cfg = offline_dagger_config(teacher_path, init_actor=str(init_path))
     learns_and_names_its_teacher(cfg, out, teacher_path)
@@ -221,20 +239,8 @@ def test_dagger_rounds_at_full_speed_fly_the_clone_so_and_name_a_full_speed_labe
     """``bc_full_speed``: the clone flies its rounds as ``PATH+full`` (tested in
     tests/policies/test_learned.py), and a ``PATH+full`` labeller is still the run's teacher,
     recorded as flown at full speed."""
-    import psto_mj.training.warm_start as warm_start
-
-    flown: list[tuple[str, str]] = []
-    collect = warm_start.collect
-
-    def recording(controller, *args, **kwargs):
-        flown.append((controller, kwargs.get("labeler", "")))
-        return collect(controller, *args, **kwargs)
-
-    monkeypatch.setattr(warm_start, "collect", recording)
-    teacher_path = random_teacher(tmp_path / "teacher.pt")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        init = str(LearnedPolicy.untrained(3).save(tmp_path / "init.pt"))
+    flown = recorded_collect(monkeypatch)
+    teacher_path, init = teacher_and_init(tmp_path)
     for full in (False, True):
         cfg = offline_dagger_config(f"{teacher_path}+full", init_actor=init, bc_full_speed=full, bc_epochs=2)
         train(cfg, tmp_path / f"full_{full}", quiet=True)
@@ -251,20 +257,8 @@ def test_dagger_rounds_label_each_stage_with_its_own_demonstrator(tmp_path, monk
     the stage left at ""."""
     import json
 
-    import psto_mj.training.warm_start as warm_start
-
-    labels: list = []
-    collect = warm_start.collect
-
-    def recording(controller, *args, **kwargs):
-        labels.append(kwargs.get("labeler"))
-        return collect(controller, *args, **kwargs)
-
-    monkeypatch.setattr(warm_start, "collect", recording)
-    teacher_path = random_teacher(tmp_path / "teacher.pt")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        init = str(LearnedPolicy.untrained(3).save(tmp_path / "init.pt"))
+    calls = recorded_collect(monkeypatch)
+    teacher_path, init = teacher_and_init(tmp_path)
     two = {"team_size": 2, "speed": (1.0, 1.0), "obstacles": (3, 3), "capture_radius": 1.4}
     three = {**two, "team_size": 3, "obstacles": (0, 0)}
 
@@ -281,7 +275,7 @@ def test_dagger_rounds_label_each_stage_with_its_own_demonstrator(tmp_path, monk
         return load_checkpoint(tmp_path / name)[0]
 
     ckpt = run("run", ("", "pincer"))
-    assert labels == [[str(teacher_path), "pincer"]]
+    assert [label for _, label in calls] == [[str(teacher_path), "pincer"]]
     stats = json.loads((tmp_path / "run" / "warm_start.json").read_text())
     assert stats["stage_controllers"] == [str(teacher_path), "pincer"]
     slim = LearnedPolicy(tmp_path / "run" / "latest.pt")
@@ -289,5 +283,5 @@ def test_dagger_rounds_label_each_stage_with_its_own_demonstrator(tmp_path, monk
     assert ckpt["teacher"]["path"] == str(teacher_path)  # it labelled the stage left at ""
     # With a demonstrator for every stage the teacher file labels nothing, and is not recorded.
     ckpt = run("own", ("pincer", "pincer"))
-    assert labels[-1] == ["pincer", "pincer"]
+    assert calls[-1][1] == ["pincer", "pincer"]
     assert not ckpt.get("teacher")
