@@ -121,6 +121,7 @@ PLANNER_2V1 = (
 )
 PLANNER_TABLE_II = (
     "psto=results/table2_student_la/results.csv",
+    "psto seed 2=results/table2_student_la_seed2/results.csv",
     "full-speed student=results/table2_shipped/results.csv",
     "teacher=results/table2_teacher_tuned/results.csv",
 )
