@@ -9,6 +9,8 @@
     python -m psto_mj.train --preset teacher_sac --out runs/teacher_sac   # the same on SAC
     python -m psto_mj.train --preset student --teacher runs/teacher/latest.pt --out runs/student
                                                      # distil it into the PSTO actor (DAgger)
+    python -m psto_mj.train --preset finetune --init psto_mj/data/psto_policy.pt --out runs/finetune
+                                                     # PPO from a distilled student's weights
 
 A run directory holds ``config.json`` (the resolved configuration), ``progress.csv`` (one row
 per iteration), TensorBoard event files, checkpoints ``model_<iteration>.pt`` and

@@ -210,6 +210,9 @@ class TaskConfig:
     """m/s, 0..2.5 (the paper evaluates 0.8..2.0)."""
     pursuer_max_speed: float = 0.8
     """Pursuer speed limit, m/s (the paper's v_max)."""
+    full_speed: bool = False
+    """Fly every pursuer command at the speed limit in its direction (what a ``+full``
+    controller flies) instead of clipping it there: lets PPO fine-tune a student that is flown so."""
     capture_radius: float = 1.4
     """Capture when any pursuer is closer than this to the evader, m."""
     flight_altitude: float = 1.0
@@ -255,6 +258,7 @@ class TaskConfig:
         check_int(o, "episode_steps", self.episode_steps, 1, 100_000)
         check_choice(o, "predictor", self.predictor, PREDICTORS)
         check_bool(o, "perception", self.perception)
+        check_bool(o, "full_speed", self.full_speed)
         check_positive(o, ("control_dt", self.control_dt), ("physics_dt", self.physics_dt))
         ratio = self.control_dt / self.physics_dt
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:

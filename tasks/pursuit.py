@@ -22,7 +22,7 @@ import numpy as np
 from dm_control import composer
 from dm_control.composer.observation import observable
 
-from psto_mj.control.controllers import CascadedController, clip_speed
+from psto_mj.control.controllers import CascadedController, at_speed_limit, clip_speed
 from psto_mj.control.guard import guard_velocity
 from psto_mj.geometry import quat_to_mat
 from psto_mj.models.constants import TOUCH_SENSOR, airframe
@@ -217,7 +217,8 @@ class PursuitTask(composer.Task):
             raise ValueError(
                 f"action must have shape ({n}, 2) (body-frame vx, vy per pursuer, m/s), got {action.shape}"
             )
-        cmd = clip_speed(action, self.config.pursuer_max_speed)
+        fly = at_speed_limit if self.config.full_speed else clip_speed
+        cmd = fly(action, self.config.pursuer_max_speed)
         self._prev_action = cmd
         state = self._read_state()
         evader_cmd = self._evader_policy(

@@ -215,6 +215,8 @@ class TrainConfig:
             fail(owner, name, requirement, value)
         if self.algorithm == "distillation" and not self.teacher_checkpoint:
             fail(owner, "teacher_checkpoint", "a policy file for distillation (--teacher PATH)", "")
+        if self.preset == "finetune" and not self.init_actor:
+            fail(owner, "init_actor", "the distilled student to fine-tune (--init PATH)", "")
         if (self.num_envs * self.steps_per_env) % self.mini_batches:
             rollout = self.num_envs * self.steps_per_env
             fail(
@@ -375,6 +377,37 @@ _TEACHER_SAC: dict[str, Any] = {
 """The teacher's preset on rsl-rl's SAC: the same worlds, curriculum, rewards and warm start."""
 
 
+_FINETUNE_CYCLE = (
+    Stage(2, (1.6, 2.0), (3, 9), 1.4),
+    Stage(2, (0.8, 1.6), (0, 9), 1.4),
+    Stage(3, (1.6, 2.0), (0, 6), 1.4),
+    Stage(4, (1.6, 2.0), (0, 6), 1.4),
+)
+_FINETUNE: dict[str, Any] = {
+    "iterations": 2000,
+    "critic_warmup": 40,
+    "entropy_coef": 0.0,
+    "schedule": "fixed",
+    "learning_rate": 3e-5,
+    # Every 100 episodes the next stage (advance_at is met by any success), so the one policy keeps
+    # meeting 2, 3 and 4 pursuers instead of drifting towards the last team it saw.
+    "stages": tuple(dataclasses.asdict(s) for s in _FINETUNE_CYCLE * 12),
+    "advance_at": 0.01,
+    "window": 100,
+    "min_episodes": 100,
+    # Flown as evaluated (full speed, the guard, the braking evader), rewarded for catching soon:
+    # the safety term also charges the wall, along which the distilled student corners the evader.
+    "task": {
+        "full_speed": True,
+        "randomization": {"enabled": True},
+        "guard": {"enabled": True},
+        "evader": {"brake": True},
+        "reward": {"w_pursuit": 0.0, "w_coord": 0.0, "w_form": 0.0, "w_safety": 0.0},
+    },
+}
+"""PPO from a distilled full-speed student (``--init PATH``), its critic warmed up first."""
+
+
 PRESETS: dict[str, dict[str, Any]] = {
     # Minutes on 2 cores: checks that everything runs end to end (does not learn much).
     "smoke": {
@@ -404,6 +437,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "learning_rate": 5e-4,
         "bc_episodes": 0,
     },
+    # PPO from a distilled student's weights (--init PATH); measured to lose captures here (README).
+    "finetune": _FINETUNE,
     # The paper's learned baselines, on the shipped policy's recipe (PPO end to end after the same
     # warm start, same curriculum and settings): only the actor's inputs and network differ.
     **{kind: {"actor": cfg} for kind, cfg in DEFAULT_BASELINE_CFGS.items()},

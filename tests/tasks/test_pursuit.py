@@ -141,6 +141,21 @@ def test_zero_command_holds_position_and_fast_command_is_clipped():
     np.testing.assert_allclose(ts.observation["proprio"][:, 10:], [[0.8, 0.0], [0.0, -0.8]], atol=1e-6)
 
 
+def test_full_speed_flies_slow_commands_at_the_limit_in_their_direction():
+    env = fast_env(2, 0, 0.0, full_speed=True)
+    env.reset()
+    for _ in range(30):
+        ts = env.step(np.array([[0.2, 0.0], [0.0, -0.3]]))
+    speeds = np.linalg.norm(ts.observation["pursuer_vel"][:, :2], axis=1)
+    assert speeds.min() > 0.7 and speeds.max() < 0.8 * 1.1
+    np.testing.assert_allclose(ts.observation["proprio"][:, 10:], [[0.8, 0.0], [0.0, -0.8]], atol=1e-6)
+    # A command too slow to have a direction is only clipped: the drones hover.
+    start = env.reset().observation["pursuer_pos"].copy()
+    for _ in range(30):
+        obs = env.step(np.full((2, 2), 0.01)).observation
+    assert np.linalg.norm(obs["pursuer_pos"] - start, axis=1).max() < 0.15
+
+
 def test_saturated_and_invalid_commands_do_not_produce_nan():
     env = make_env(3, 9, 2.0, seed=2)
     env.reset()
@@ -189,6 +204,7 @@ def test_domain_randomisation_changes_airframes_and_still_flies():
         ({"num_obstacles": 12}, r"num_obstacles must be an integer in \[0, 9\], got 12"),
         ({"evader_speed": -1.0}, r"TaskConfig.evader_speed must be a number in \[0, 2.5\], got -1.0"),
         ({"evader_speed": 3.0}, r"TaskConfig.evader_speed must be a number in \[0, 2.5\], got 3.0"),
+        ({"full_speed": "yes"}, r"TaskConfig.full_speed must be true or false, got 'yes'"),
         ({"bogus": 1}, r"unknown TaskConfig option 'bogus'"),
         ({"reward": {"w_tim": 1}}, r"unknown RewardConfig option 'w_tim'.*w_time"),
     ],

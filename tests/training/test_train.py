@@ -460,3 +460,26 @@ def test_critic_warmup_trains_the_critic_alone_then_both(tmp_path):
         make_config("teacher", critic_warmup=-1)
     with pytest.raises(ValueError, match="bc_kappa"):
         make_config("teacher", bc_kappa=1.0)
+
+
+def test_finetune_preset_needs_a_student_cycles_the_teams_and_flies_at_full_speed():
+    with pytest.raises(ValueError, match=r"TrainConfig.init_actor must be the distilled student"):
+        make_config("finetune")
+    cfg = make_config("finetune", init_actor="student.pt")
+    assert cfg.algorithm == "ppo" and cfg.critic_warmup > 0 and cfg.schedule == "fixed"
+    curriculum = cfg.curriculum()
+    teams = []
+    for _ in range(8):  # each stage runs its 100 episodes, then the next, whatever the captures
+        teams.append(curriculum.current.team_size)
+        assert not curriculum.record([False] * 99)
+        assert curriculum.record([True])
+    assert teams == [2, 2, 3, 4, 2, 2, 3, 4]
+    from psto_mj.tasks.config import TaskConfig, apply_overrides
+
+    task = apply_overrides(TaskConfig(), cfg.task)
+    assert task.full_speed and task.guard.enabled and task.evader.brake and task.randomization.enabled
+    reward = task.reward
+    assert (reward.w_pursuit, reward.w_coord, reward.w_form, reward.w_safety) == (0, 0, 0, 0)
+    assert reward.w_time > 0 and reward.capture > 0
+    r = run_cli("--preset", "finetune", "--out", "unused")
+    assert r.returncode == 2 and "--init PATH" in r.stderr and "Traceback" not in r.stderr
