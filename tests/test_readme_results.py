@@ -1,4 +1,5 @@
-"""The README's result tables are what the committed evaluation results say."""
+"""The published result tables (README and docs/results_log.md) are what the committed
+evaluation results say."""
 
 from __future__ import annotations
 
@@ -137,6 +138,14 @@ LOOKAHEAD_2V1 = (
 )
 
 
+# The shipped policies' tables are in the README, the earlier policies' in the results log.
+PUBLISHED = (ROOT / "README.md", ROOT / "docs/results_log.md")
+
+
+def published() -> str:
+    return "\n".join(path.read_text() for path in PUBLISHED)
+
+
 def table(*args: str) -> str:
     cmd = [sys.executable, str(ROOT / "scripts/readme_tables.py"), *args]
     result = subprocess.run(cmd, capture_output=True, text=True, check=True)
@@ -155,16 +164,18 @@ def table(*args: str) -> str:
 def test_readme_table_matches_the_committed_results(args):
     text = table(*args)
     assert text.count("\n") == 21  # header, rule and the 20 cells of the 2-vs-1 grid
-    assert text in (ROOT / "README.md").read_text(), (
-        f"README is out of date: paste `python scripts/readme_tables.py {' '.join(args)}`"
+    assert text in published(), (
+        f"README.md / docs/results_log.md out of date: paste "
+        f"`python scripts/readme_tables.py {' '.join(args)}`"
     )
 
 
 def test_readme_ordering_of_table_i_is_the_committed_results():
     text = table("ordering", str(TABLE_I))
     assert text.count("| SR ") == 5 and "CT psto the lowest" in text  # the paper's five claims and CT
-    assert text in (ROOT / "README.md").read_text(), (
-        f"README is out of date: paste `python scripts/readme_tables.py ordering {TABLE_I.relative_to(ROOT)}`"
+    assert text in published(), (
+        "README.md is out of date: paste "
+        f"`python scripts/readme_tables.py ordering {TABLE_I.relative_to(ROOT)}`"
     )
 
 
@@ -194,8 +205,8 @@ def test_readme_cause_study_is_the_committed_attribution():
     cmd = [sys.executable, "-m", "psto_mj.evaluation.attribution", "results/heuristics_2v1", *arms]
     text = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT).stdout.strip()
     assert text.count("\n| ") >= 20  # the cells more than 15 pp from the paper
-    assert text in (ROOT / "README.md").read_text(), (
-        "README is out of date: paste `python -m psto_mj.evaluation.attribution results/heuristics_2v1 "
+    assert text in published(), (
+        "README.md is out of date: paste `python -m psto_mj.evaluation.attribution results/heuristics_2v1 "
         + " ".join(arms)
         + "`"
     )
@@ -263,7 +274,7 @@ def test_readme_targets_tables_are_the_committed_results(runs, cells):
     body, _, summary = text.partition("\n\n")
     assert body.count("\n") == cells + 1  # header, rule, one line a cell
     assert summary.count(f"of {cells} cells") == len(runs)
-    readme = (ROOT / "README.md").read_text()
-    assert text in readme, (
-        f"README is out of date: paste `python scripts/readme_tables.py targets {' '.join(runs)}`"
+    assert text in published(), (
+        "README.md / docs/results_log.md out of date: paste "
+        f"`python scripts/readme_tables.py targets {' '.join(runs)}`"
     )
