@@ -2,8 +2,8 @@
 
     python scripts/lineage_curve.py --out docs/learning_curve.png
 
-The PPO policy shipped until 0.2.0 continues three committed runs (README, "The end-to-end PPO
-policy"):
+The PPO policy shipped until 0.2.0 continues three committed runs (docs/results_log.md, "The end-to-end
+PPO policy"):
 ``checkpoints/default`` up to iteration 150, ``checkpoints/finetune_r14`` (the 1.4 m capture
 radius) up to 175, and ``checkpoints/value_noclip`` (value clipping off, fixed learning rate
 1e-4) from there; this joins their progress.csv rows at those iterations.

@@ -423,7 +423,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "bc_episodes": 4,
         "bc_epochs": 1,
     },
-    # Learns on a laptop CPU in hours (see README for its curve).
+    # Learns on a laptop CPU in hours (its curve: docs/results_log.md).
     "default": {},
     # The privileged-state teacher, on PPO or on SAC.
     "teacher": _TEACHER,
@@ -437,7 +437,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "learning_rate": 5e-4,
         "bc_episodes": 0,
     },
-    # PPO from a distilled student's weights (--init PATH); measured to lose captures here (README).
+    # PPO from a distilled student's weights (--init PATH); measured to lose captures on these cores
+    # (docs/training_log.md).
     "finetune": _FINETUNE,
     # The paper's learned baselines, on the shipped policy's recipe (PPO end to end after the same
     # warm start, same curriculum and settings): only the actor's inputs and network differ.
