@@ -151,6 +151,10 @@ class TrainConfig:
     bc_keep_rows: bool = False
     """Write every row of the warm start (with ``bc_rows``' own) to ``demonstrations.npz`` in the
     run folder, about 3 kB a row (2 GB for the shipped student's 658 k), for a later ``bc_rows``."""
+    anchor: float = 0.0
+    """PPO from ``init_actor``: after every optimiser step, move the actor's weights this share
+    of the way back to the init actor's (0: off). Bounds how far PPO can carry a distilled
+    student from its weights, to about ``learning_rate / anchor`` per parameter."""
     critic_warmup: int = 0
     """PPO iterations at the start of a run in which only the critic learns. A critic fitted to
     a demonstrator's returns misjudges the sampling policy's, and its advantages unlearn the
@@ -215,6 +219,10 @@ class TrainConfig:
             fail(owner, name, requirement, value)
         if self.algorithm == "distillation" and not self.teacher_checkpoint:
             fail(owner, "teacher_checkpoint", "a policy file for distillation (--teacher PATH)", "")
+        check_real(owner, "anchor", self.anchor, 0.0, 1.0, hi_open=True)
+        if self.anchor > 0 and (self.algorithm != "ppo" or not self.init_actor):
+            requirement = "0 unless PPO starts from an init actor (--init PATH), the weights it pulls back to"
+            fail(owner, "anchor", requirement, self.anchor)
         if self.preset == "finetune" and not self.init_actor:
             fail(owner, "init_actor", "the distilled student to fine-tune (--init PATH)", "")
         if (self.num_envs * self.steps_per_env) % self.mini_batches:

@@ -46,6 +46,7 @@ from psto_mj.training.checkpoints import (
     read_init_actor,
     read_teacher,
     teacher_provenance,
+    widen_inputs,
 )
 from psto_mj.training.config import TrainConfig
 from psto_mj.training.progress import ProgressLog, plot_learning_curve, progress_row
@@ -81,6 +82,7 @@ class PursuitPPO(_LearnerThreads, PPO):
     optimiser leaves them as they are)."""
 
     freeze_actor = False
+    anchor_rate = 0.0
 
     def update(self) -> tuple[dict[str, float], dict[str, float]]:
         if not self.freeze_actor:
@@ -90,6 +92,26 @@ class PursuitPPO(_LearnerThreads, PPO):
             return super().update()
         finally:
             self.actor.requires_grad_(True)
+
+    def anchor_actor(self, weights: dict[str, torch.Tensor], rate: float) -> None:
+        """After every optimiser step, move each actor parameter ``rate`` of the way back to
+        ``weights`` (the actor's state dict it started from).
+
+        Decoupled from the loss like AdamW's weight decay, so PPO's objective and rsl-rl's loop
+        stay as they are; the actor can drift from the distilled weights by about
+        ``learning_rate / rate`` per parameter at most, however long the run.
+        """
+        pairs = []
+        for name, param in self.actor.named_parameters():
+            pairs.append((param, weights[name].detach().clone().to(param)))
+        self.anchor_rate = float(rate)
+
+        def pull(*_: Any) -> None:
+            with torch.no_grad():
+                for param, ref in pairs:
+                    param.lerp_(ref, self.anchor_rate)
+
+        self.optimizer.register_step_post_hook(pull)
 
 
 class PursuitSAC(_LearnerThreads, SAC):
@@ -235,6 +257,10 @@ class TrainingRun:
             init = None  # a resumed run's actor is the checkpoint's
         elif cfg.init_actor and init is None:
             init = read_init_actor(cfg.init_actor, cfg.actor)
+        # What the anchor pulls the actor back to: the init actor, for a resumed run as well.
+        anchor = None
+        if cfg.anchor > 0:
+            anchor = init if init is not None else read_init_actor(cfg.init_actor, cfg.actor)
         self.task = apply_overrides(TaskConfig(), cfg.task)
         self.curriculum = cfg.curriculum()
         if resume is not None:
@@ -318,6 +344,9 @@ class TrainingRun:
                 # rsl-rl's SAC explores with uniform actions until an actor is loaded through it.
                 actor = self.runner.alg.get_policy().state_dict()
                 self.runner.alg.load({"actor_state_dict": actor}, {"actor": True}, strict=True)
+        if anchor is not None:
+            alg = self.runner.alg
+            alg.anchor_actor(widen_inputs(anchor["actor_state_dict"], alg.actor.state_dict()), cfg.anchor)
 
     def _demonstrator(self) -> dict[str, Any] | None:
         """A warm start that clones a policy file makes that policy the run's teacher."""

@@ -483,3 +483,59 @@ def test_finetune_preset_needs_a_student_cycles_the_teams_and_flies_at_full_spee
     assert reward.w_time > 0 and reward.capture > 0
     r = run_cli("--preset", "finetune", "--out", "unused")
     assert r.returncode == 2 and "--init PATH" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_anchor_holds_the_actor_near_its_init_weights_and_resumes_with_them(tmp_path):
+    """With ``anchor=0.5`` every optimiser step ends halfway back to the init actor, so no actor
+    weight strays further than about one Adam step (at most ~3 learning rates) from it; without
+    the anchor the same updates carry some weights several steps away. A resumed run pulls back
+    to the init actor too, not to its checkpoint."""
+    from psto_mj.training.runner import TrainingRun, train
+
+    tiny = {"num_envs": 12, "workers": 0, "steps_per_env": 8, "bc_episodes": 0, "save_interval": 1}
+    tiny["task"] = {"perception": False, "episode_steps": 40}
+    train(make_config("teacher", iterations=1, **tiny), tmp_path / "init", quiet=True)
+    init_path = tmp_path / "init" / "model_1.pt"
+    init = torch.load(init_path, weights_only=False)["actor_state_dict"]
+    lr = 1e-3
+
+    def drift(anchor: float, out=None) -> float:
+        cfg = make_config(
+            "teacher", init_actor=str(init_path), anchor=anchor, learning_rate=lr, schedule="fixed", **tiny
+        )
+        run = TrainingRun(cfg, out, quiet=True)
+        try:
+            run.learn(2)
+            named = run.runner.alg.actor.named_parameters()
+            return max((p.detach() - init[name]).abs().max().item() for name, p in named)
+        finally:
+            run.close()
+
+    free, held = drift(0.0), drift(0.5)
+    assert held <= 3.5 * lr < 5 * lr < free
+    # Resumed: the anchor is the init actor again (its weights, not the checkpoint's).
+    train(
+        make_config("teacher", init_actor=str(init_path), anchor=0.5, iterations=1, **tiny),
+        tmp_path / "a",
+        quiet=True,
+    )
+    payload, _ = load_checkpoint(tmp_path / "a" / "latest.pt")
+    cfg = make_config("teacher", init_actor=str(init_path), anchor=0.5, **tiny)
+    run = TrainingRun(cfg, None, resume=payload, quiet=True)
+    try:
+        alg = run.runner.alg
+        assert alg.anchor_rate == 0.5
+        with torch.no_grad():
+            for name, p in alg.actor.named_parameters():
+                p.copy_(init[name] + 1.0)  # far from the init actor and from the checkpoint
+        alg.optimizer.step()  # no gradients: only the pull moves the weights
+        for name, p in alg.actor.named_parameters():
+            torch.testing.assert_close(p.detach(), init[name] + 0.5)
+    finally:
+        run.close()
+    with pytest.raises(ValueError, match=r"TrainConfig.anchor must be a number in \[0, 1\)"):
+        make_config("finetune", init_actor="student.pt", anchor=1.0)
+    with pytest.raises(
+        ValueError, match=r"TrainConfig.anchor must be 0 unless PPO starts from an init actor"
+    ):
+        make_config("teacher", anchor=0.1)
