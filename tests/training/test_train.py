@@ -90,6 +90,19 @@ def test_onnx_export_matches_torch(tmp_path):
     assert onnx_policy.psto == policy.psto and onnx_policy.max_speed == 0.8
 
 
+def tiny_teacher() -> dict:
+    """Settings of a teacher run small enough for a unit test: 12 worlds without perception,
+    8 steps an iteration, no warm start, a checkpoint every iteration."""
+    return {
+        "num_envs": 12,
+        "workers": 0,
+        "steps_per_env": 8,
+        "bc_episodes": 0,
+        "save_interval": 1,
+        "task": {"perception": False, "episode_steps": 40},
+    }
+
+
 def run_cli(*args, timeout=600):
     return subprocess.run(
         [sys.executable, "-m", "psto_mj.train", *args], capture_output=True, text=True, timeout=timeout
@@ -394,8 +407,7 @@ def test_a_teacher_with_contact_features_starts_as_the_narrower_teacher_and_its_
     from psto_mj.policies.learned import DEFAULT_TEACHER_CFG
     from psto_mj.training.runner import TrainingRun, train
 
-    tiny = {"num_envs": 12, "workers": 0, "steps_per_env": 8, "bc_episodes": 0, "save_interval": 1}
-    tiny["task"] = {"perception": False, "episode_steps": 40}
+    tiny = tiny_teacher()
     train(make_config("teacher", iterations=1, **tiny), tmp_path / "narrow", quiet=True)
     narrow = tmp_path / "narrow" / "model_1.pt"
     saved = torch.load(narrow, weights_only=False)
@@ -433,8 +445,7 @@ def test_critic_warmup_trains_the_critic_alone_then_both(tmp_path):
     move the critic; the third moves the actor too."""
     from psto_mj.training.runner import TrainingRun
 
-    tiny = {"num_envs": 12, "workers": 0, "steps_per_env": 8, "bc_episodes": 0, "save_interval": 1}
-    tiny["task"] = {"perception": False, "episode_steps": 40}
+    tiny = tiny_teacher()
     run = TrainingRun(make_config("teacher", critic_warmup=2, **tiny), None, quiet=True)
     try:
         alg = run.runner.alg
@@ -492,18 +503,17 @@ def test_anchor_holds_the_actor_near_its_init_weights_and_resumes_with_them(tmp_
     to the init actor too, not to its checkpoint."""
     from psto_mj.training.runner import TrainingRun, train
 
-    tiny = {"num_envs": 12, "workers": 0, "steps_per_env": 8, "bc_episodes": 0, "save_interval": 1}
-    tiny["task"] = {"perception": False, "episode_steps": 40}
+    tiny = tiny_teacher()
     train(make_config("teacher", iterations=1, **tiny), tmp_path / "init", quiet=True)
     init_path = tmp_path / "init" / "model_1.pt"
     init = torch.load(init_path, weights_only=False)["actor_state_dict"]
     lr = 1e-3
 
-    def drift(anchor: float, out=None) -> float:
+    def drift(anchor: float) -> float:
         cfg = make_config(
             "teacher", init_actor=str(init_path), anchor=anchor, learning_rate=lr, schedule="fixed", **tiny
         )
-        run = TrainingRun(cfg, out, quiet=True)
+        run = TrainingRun(cfg, None, quiet=True)
         try:
             run.learn(2)
             named = run.runner.alg.actor.named_parameters()
