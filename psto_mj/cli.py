@@ -102,6 +102,18 @@ def episode_parser(prog: str, description: str) -> argparse.ArgumentParser:
     return parser
 
 
+def measurement_parser(prog: str, doc: str, episodes: int) -> argparse.ArgumentParser:
+    """A parser for a measurement over the evaluation's episodes (``doc`` as its help): the
+    controller and conditions, ``--episodes`` and ``--seed`` (the evaluation's)."""
+    parser = argparse.ArgumentParser(
+        prog=prog, description=doc, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    add_env_arguments(parser)
+    parser.add_argument("--episodes", type=int, default=episodes, help=f"episodes (default: {episodes})")
+    parser.add_argument("--seed", type=int, default=0, help="the evaluation's --seed (default: 0)")
+    return parser
+
+
 ENV_FLAGS = {"num_pursuers": "--pursuers", "num_obstacles": "--obstacles", "evader_speed": "--evader-speed"}
 """TaskConfig fields set by :func:`add_env_arguments`' flags."""
 

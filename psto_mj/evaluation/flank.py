@@ -16,7 +16,6 @@ The episodes are the evaluation's (the seeds of ``python -m psto_mj.evaluate`` w
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from collections import Counter
@@ -25,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from psto_mj.cli import ENV_FLAGS, add_env_arguments, fail, flag_error
+from psto_mj.cli import ENV_FLAGS, fail, flag_error, measurement_parser
 from psto_mj.evaluation.grid import Condition, episode_seed
 from psto_mj.tasks.config import RewardConfig
 from psto_mj.tasks.rewards import dense_terms
@@ -92,14 +91,7 @@ def table(rows: Sequence[FlankRow]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m psto_mj.evaluation.flank",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    add_env_arguments(parser)
-    parser.add_argument("--episodes", type=int, default=12, help="episodes per controller (default: 12)")
-    parser.add_argument("--seed", type=int, default=0, help="the evaluation's --seed (default: 0)")
+    parser = measurement_parser("python -m psto_mj.evaluation.flank", __doc__, episodes=12)
     parser.add_argument("--skip", type=int, default=20, help="first steps left out (default: 20)")
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.skip < 0:

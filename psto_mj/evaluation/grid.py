@@ -52,6 +52,13 @@ class ControllerSpec:
         return paper_value(self.paper, cond.speed, cond.obstacles, cond.team_size) if self.paper else None
 
 
+def controller_task(own: dict[str, Any], user: dict[str, Any]) -> dict[str, Any]:
+    """The TaskConfig overrides of a controller's worlds: its ``own`` (its task_overrides), then
+    the ``user``'s on top, so ``--override guard.time_constant=0.5`` changes the guard a policy
+    flies behind instead of being replaced by it."""
+    return {**own, **user}
+
+
 @dataclass
 class EpisodeRecord:
     """One evaluated episode (a line of ``episodes.jsonl``)."""
@@ -106,7 +113,7 @@ def _run_job(job: _Job) -> list[EpisodeRecord]:
     cond, spec = job.condition, job.controller
 
     def build() -> Any:
-        overrides = {**json.loads(job.overrides), **json.loads(spec.task_overrides)}
+        overrides = controller_task(json.loads(spec.task_overrides), json.loads(job.overrides))
         # A controller's own task may change the team (the 1-vs-1 ablation flies one pursuer).
         team = overrides.pop("num_pursuers", cond.team_size)
         cfg = make_config(team, cond.obstacles, cond.speed, **overrides)

@@ -347,3 +347,18 @@ def test_a_paper_table_sets_its_controllers_and_grid_and_draws_a_figure_per_spee
     plain = _run(tmp_path, "plain", "--controller", "hover", *TINY)
     assert not list(plain.glob("speed_*.png"))  # only a paper table draws them
     assert "table" not in json.loads((plain / "run.json").read_text())
+
+
+def test_a_user_override_changes_what_a_controller_sets_itself() -> None:
+    """A policy's own task (its collision guard) comes first and ``--override`` on top: the user's
+    ``guard.time_constant`` is flown, not silently replaced by the policy's guard."""
+    from psto_mj.control.guard import GuardConfig
+    from psto_mj.evaluation.grid import controller_task
+    from psto_mj.tasks import make_config
+
+    own = {"guard": {"enabled": True, "margin": 0.15, "time_constant": 1.0}}
+    flown = make_config(2, 3, 1.0, **controller_task(own, {"guard.time_constant": 0.5}))
+    assert flown.guard == GuardConfig(enabled=True, margin=0.15, time_constant=0.5)
+    assert make_config(2, 3, 1.0, **controller_task(own, {})).guard.time_constant == 1.0
+    off = make_config(2, 3, 1.0, **controller_task(own, {"guard": {"enabled": False}}))
+    assert off.guard == GuardConfig(enabled=False, margin=0.15, time_constant=1.0)
