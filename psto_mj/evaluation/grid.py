@@ -55,8 +55,14 @@ class ControllerSpec:
 def controller_task(own: dict[str, Any], user: dict[str, Any]) -> dict[str, Any]:
     """The TaskConfig overrides of a controller's worlds: its ``own`` (its task_overrides), then
     the ``user``'s on top, so ``--override guard.time_constant=0.5`` changes the guard a policy
-    flies behind instead of being replaced by it."""
-    return {**own, **user}
+    flies behind instead of being replaced by it. A section given whole on both sides
+    (``guard={...}``) is merged field by field."""
+    out = dict(own)
+    for key, value in user.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            value = controller_task(out[key], value)
+        out[key] = value
+    return out
 
 
 @dataclass

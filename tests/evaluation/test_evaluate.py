@@ -362,3 +362,7 @@ def test_a_user_override_changes_what_a_controller_sets_itself() -> None:
     assert make_config(2, 3, 1.0, **controller_task(own, {})).guard.time_constant == 1.0
     off = make_config(2, 3, 1.0, **controller_task(own, {"guard": {"enabled": False}}))
     assert off.guard == GuardConfig(enabled=False, margin=0.15, time_constant=1.0)
+    # A whole section on both sides merges field by field: the policy's guard stays on.
+    whole = make_config(2, 3, 1.0, **controller_task(own, {"guard": {"time_constant": 0.5}}))
+    assert whole.guard == GuardConfig(enabled=True, margin=0.15, time_constant=0.5)
+    assert own == {"guard": {"enabled": True, "margin": 0.15, "time_constant": 1.0}}  # not changed
