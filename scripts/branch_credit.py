@@ -29,11 +29,10 @@ import numpy as np
 
 from psto_mj.evaluation.grid import Condition, episode_seed
 from psto_mj.evaluation.parallel import map_jobs
-from psto_mj.evaluation.sensitivity import Turned
+from psto_mj.evaluation.sensitivity import Turned, world
 
 SPEED = 2.0
 EPSILON = 0.02
-_CACHE: dict = {}
 
 
 class Recorder(Turned):
@@ -54,20 +53,10 @@ class Recorder(Turned):
 
 
 def _episode(job: tuple) -> tuple:
-    from psto_mj.policies import make_controller
     from psto_mj.policies.rollout import run_episode
-    from psto_mj.tasks import make_config, make_env
 
     student, cond, ep, a = job
-    key = (student, cond)
-    if key not in _CACHE:
-        _CACHE.clear()
-        ctrl = make_controller(student + "+full")
-        cfg = make_config(
-            cond.team_size, cond.obstacles, cond.speed, evader={"brake": True}, **ctrl.task_overrides
-        )
-        _CACHE[key] = (ctrl, make_env(config=cfg, seed=0))
-    ctrl, env = _CACHE[key]
+    ctrl, env = world(student + "+full", cond, {"evader": {"brake": True}})
     seed = episode_seed(cond, ep, a["seed"])
     limit = env.task.config.episode_steps
 
@@ -189,8 +178,7 @@ def fit(args: argparse.Namespace) -> None:
         opt.step()
         if step % 500 == 0 or step == args.steps:
             print(f"step {step}: held-out loss {held_out()}", flush=True)
-    pol.actor = actor.eval()
-    pol._plain_module = None
+    actor.eval()
     print("wrote", pol.save(args.policy))
 
 

@@ -91,21 +91,28 @@ class Point:
 _CACHE: dict[str, Any] = {}
 
 
-def _episode(job: tuple) -> list[Point]:
-    """Fly one episode and its branches (a module-level function, for worker processes)."""
+def world(controller_name: str, cond: Condition, overrides: dict[str, Any]) -> tuple[Controller, Any]:
+    """The controller and the environment of ``cond`` it flies in (its own task overrides, the
+    user's ``overrides`` on top); the last one built is kept for the next call in this process."""
     from psto_mj.policies import make_controller
-    from psto_mj.policies.rollout import run_episode
     from psto_mj.tasks import make_config, make_env
 
-    controller_name, cond, episode, seed, points, deviation, epsilon, hold, overrides = job
     key = json.dumps([controller_name, asdict(cond), overrides])
     if key not in _CACHE:
         _CACHE.clear()  # one condition per run: keep one world
         controller = make_controller(controller_name)
-        task = controller_task(controller.task_overrides, json.loads(overrides))
+        task = controller_task(controller.task_overrides, overrides)
         config = make_config(cond.team_size, cond.obstacles, cond.speed, **task)
         _CACHE[key] = (controller, make_env(config=config, seed=0))
-    controller, env = _CACHE[key]
+    return _CACHE[key]
+
+
+def _episode(job: tuple) -> list[Point]:
+    """Fly one episode and its branches (a module-level function, for worker processes)."""
+    from psto_mj.policies.rollout import run_episode
+
+    controller_name, cond, episode, seed, points, deviation, epsilon, hold, overrides = job
+    controller, env = world(controller_name, cond, json.loads(overrides))
     ep_seed = episode_seed(cond, episode, seed)
     limit = env.task.config.episode_steps
 
@@ -139,8 +146,8 @@ def measure(
     overrides: dict[str, Any] | None = None,
     workers: int | None = 1,
 ) -> list[Point]:
-    """The branch points of ``episodes`` episodes of ``cond`` (``overrides``: TaskConfig fields;
-    the controller's own task overrides apply on top)."""
+    """The branch points of ``episodes`` episodes of ``cond`` (``overrides``: TaskConfig fields,
+    applied on top of the controller's own task overrides)."""
     text = json.dumps(overrides or {})
     jobs = [(controller, cond, ep, seed, points, deviation, epsilon, hold, text) for ep in range(episodes)]
     return [p for res in map_jobs(_episode, jobs, workers) for p in res]
