@@ -5,7 +5,8 @@
 Uses the shipped policy when present (else an untrained actor of the same architecture; the
 cost does not depend on the weights). The paper reports 1.26 ms on an i7-1360P; the target
 here is <= 0.5 ms. Also times the whole onboard step for one pursuer: PSTO encoding of a
-20,000-point cloud plus inference.
+20,000-point cloud plus inference, and ``psto+sym``: the policy and its reflection in one batch
+of two rows, averaged (``policies.reflected.Reflected``).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import torch
 
 from psto_mj.perception.psto import encode
 from psto_mj.policies.learned import LearnedPolicy, shipped_policy_path
+from psto_mj.policies.reflected import Reflected
 
 
 def median_ms(fn, repeats: int) -> tuple[float, float]:
@@ -51,6 +53,7 @@ def main() -> None:
         policy = LearnedPolicy(path) if path else LearnedPolicy.untrained(0)
         onnx_path = policy.export_onnx("/tmp/psto_bench_policy.onnx")
     onnx = LearnedPolicy(onnx_path)
+    sym_torch, sym_onnx = Reflected(policy), Reflected(onnx)
     rng = np.random.default_rng(0)
     psto = rng.uniform(0, 10, (1, 2, 6, 120)).astype(np.float32)
     proprio = rng.normal(size=(1, 12)).astype(np.float32)
@@ -58,6 +61,14 @@ def main() -> None:
     rows = [
         ("torch", median_ms(lambda: policy.act_arrays(psto, proprio), args.repeats)),
         ("ONNX Runtime", median_ms(lambda: onnx.act_arrays(psto, proprio), args.repeats)),
+        (
+            "torch, + reflection (psto+sym)",
+            median_ms(lambda: sym_torch.act_arrays(psto, proprio), args.repeats),
+        ),
+        (
+            "ONNX Runtime, + reflection",
+            median_ms(lambda: sym_onnx.act_arrays(psto, proprio), args.repeats),
+        ),
         (
             "encode 20k points + ONNX",
             median_ms(lambda: onnx.act_arrays(encode(cloud, None, None)[None], proprio), args.repeats // 4),

@@ -21,6 +21,9 @@ MEAN_SPEED_SUFFIX = "+mean"
 """``NAME+mean`` / ``PATH+mean``: a learned controller flying the actor's mean command as it is,
 whatever its policy file says (the shipped student's says full speed)."""
 SPEED_SUFFIXES = {FULL_SPEED_SUFFIX: True, MEAN_SPEED_SUFFIX: False}
+REFLECTED_SUFFIX = "+sym"
+"""``NAME+sym`` / ``PATH+sym`` (after any speed suffix: ``PATH+full+sym``): a PSTO policy
+averaged with its left-right reflection (:class:`psto_mj.policies.reflected.Reflected`)."""
 FULL_SPEED_NAME = "psto-full"
 """The shipped PSTO policy at the speed limit (``psto+full``; the shipped student flies so anyway)."""
 SOLO_TASK = {"num_pursuers": 1}
@@ -31,9 +34,12 @@ Separated-Input and OPEN (:mod:`psto_mj.policies.baselines`)."""
 
 
 def split_speed_suffix(key: str) -> tuple[str, str]:
-    """``("PATH", "+full")`` for ``PATH+full`` (likewise ``+mean``), ``(key, "")`` without a suffix."""
-    suffix = next((x for x in SPEED_SUFFIXES if key.lower().endswith(x)), "")
-    return key[: len(key) - len(suffix)], suffix
+    """``("PATH", "+full")`` for ``PATH+full`` (likewise ``+mean``, ``+sym`` and ``+full+sym``),
+    ``(key, "")`` without a suffix."""
+    base, suffix = key, ""
+    while tail := next((x for x in (*SPEED_SUFFIXES, REFLECTED_SUFFIX) if base.lower().endswith(x)), ""):
+        base, suffix = base[: len(base) - len(tail)], base[len(base) - len(tail) :] + suffix
+    return base, suffix.lower()
 
 
 def controller_names() -> list[str]:
@@ -54,7 +60,8 @@ def controller_help() -> str:
         "parameters (apf@tuned: tuned at 0.8 m/s; apf@FILE.json; "
         "apf@'{\"spacing_radius\": 5}'), or a .pt checkpoint / .onnx file; a learned one with "
         "+full (teacher+full, PATH+full) flies every command at the speed limit, with +mean (psto+mean) "
-        "the actor's mean command as it is"
+        "the actor's mean command as it is; a PSTO policy with +sym (psto+sym, PATH+full+sym) is "
+        "averaged with its left-right reflection"
     )
 
 
@@ -66,9 +73,16 @@ def make_controller(name: str | Path) -> Controller:
     A controller that needs a task of its own carries it as ``task_overrides`` (TaskConfig
     overrides): ``psto-1v1`` has :data:`SOLO_TASK`, one pursuer whatever the team size asked for.
     """
-    key, suffix = split_speed_suffix(str(name))
-    if suffix:
-        return _at_speed(key, suffix, SPEED_SUFFIXES[suffix])
+    if str(name).lower().endswith(REFLECTED_SUFFIX):
+        return _reflected(str(name)[: -len(REFLECTED_SUFFIX)])
+    key = str(name)
+    # One suffix at a time, the last first: PATH+full+sym reflects PATH+full.
+    if suffix := next((x for x in SPEED_SUFFIXES if key.lower().endswith(x)), ""):
+        base = key[: -len(suffix)]
+        if base.lower().endswith(REFLECTED_SUFFIX):
+            inner = base[: -len(REFLECTED_SUFFIX)]
+            raise ValueError(f"{key}: put {REFLECTED_SUFFIX} last ({inner}{suffix}{REFLECTED_SUFFIX})")
+        return _at_speed(base, suffix, SPEED_SUFFIXES[suffix])
     if is_heuristic(key):
         return make_heuristic(key)
     from psto_mj.policies.learned import LearnedPolicy
@@ -123,6 +137,20 @@ def _at_speed(key: str, suffix: str, full: bool) -> Controller:
     policy.full_speed = full
     policy.name += suffix
     return policy
+
+
+def _reflected(key: str) -> Controller:
+    """The PSTO policy ``key`` averaged with its left-right reflection."""
+    from psto_mj.policies.learned import LearnedPolicy
+    from psto_mj.policies.reflected import Reflected
+
+    policy = make_controller(key)
+    if not isinstance(policy, LearnedPolicy):
+        raise ValueError(
+            f"{key}{REFLECTED_SUFFIX}: {REFLECTED_SUFFIX} applies to a PSTO policy (psto or a .pt / "
+            f".onnx file of one), not to {key!r}"
+        )
+    return Reflected(policy)
 
 
 __all__ = [

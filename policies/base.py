@@ -10,7 +10,8 @@ obstacles as the nearest points of the true boxes instead, within LiDAR range.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +43,30 @@ class Controller:
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """Body-frame velocity commands (N, 2), m/s, for one world's observation dict."""
         raise NotImplementedError
+
+
+def controller_task(own: dict[str, Any], user: dict[str, Any]) -> dict[str, Any]:
+    """The TaskConfig overrides of a controller's worlds: its ``own`` (its task_overrides), then
+    the ``user``'s on top, so ``--override guard.time_constant=0.5`` changes the guard a policy
+    flies behind instead of being replaced by it. A section given whole on both sides
+    (``guard={...}``) is merged field by field."""
+    out = dict(own)
+    for key, value in user.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            value = controller_task(out[key], value)
+        out[key] = value
+    return out
+
+
+def flight_task(controller: Controller, user: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The TaskConfig overrides ``controller`` flies with: the PSTO grid a learned policy was
+    trained with (where it is not the default), its ``task_overrides`` (the collision guard a
+    policy flies behind, the 1-vs-1 ablation's one pursuer), and ``user``'s on top
+    (:func:`controller_task`)."""
+    psto = getattr(controller, "psto", None)
+    own = {"psto": asdict(psto)} if isinstance(psto, PSTOConfig) and psto != TaskConfig().psto else {}
+    own.update(controller.task_overrides)
+    return controller_task(own, user or {})
 
 
 @dataclass

@@ -119,16 +119,34 @@ ENV_FLAGS = {"num_pursuers": "--pursuers", "num_obstacles": "--obstacles", "evad
 
 
 def env_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace):
-    """Build (env, controller) from parsed flags; invalid values exit with a message naming them."""
+    """Build (env, controller) from parsed flags; invalid values exit with a message naming them.
+    The controller flies in its own task, as the evaluation flies it (:func:`controller_config`)."""
+    from psto_mj.tasks import make_env
+
+    controller = controller_from_args(parser, args)
+    config = controller_config(parser, args, controller)
+    return make_env(config=config, seed=getattr(args, "seed", 0)), controller
+
+
+def controller_from_args(parser: argparse.ArgumentParser, args: argparse.Namespace):
+    """The controller ``--controller`` names; a bad name or file exits with one line."""
     from psto_mj.policies import make_controller
-    from psto_mj.tasks import make_config, make_env
 
     try:
-        config = make_config(args.pursuers, args.obstacles, args.evader_speed)
-    except ValueError as err:
-        fail(parser, flag_error(err, "TaskConfig", ENV_FLAGS))
-    try:
-        controller = make_controller(args.controller)
+        return make_controller(args.controller)
     except (ValueError, FileNotFoundError) as err:
         fail(parser, f"--controller: {err}")
-    return make_env(config=config, seed=getattr(args, "seed", 0)), controller
+
+
+def controller_config(parser: argparse.ArgumentParser, args: argparse.Namespace, controller, **overrides):
+    """The TaskConfig of ``add_env_arguments``' flags with ``controller``'s own task (its PSTO
+    grid, its collision guard, the 1-vs-1 ablation's one pursuer) and ``overrides`` on top."""
+    from psto_mj.policies.base import flight_task
+    from psto_mj.tasks import make_config
+
+    task = flight_task(controller, overrides)
+    team = task.pop("num_pursuers", args.pursuers)
+    try:
+        return make_config(team, args.obstacles, args.evader_speed, **task)
+    except ValueError as err:
+        fail(parser, flag_error(err, "TaskConfig", ENV_FLAGS))

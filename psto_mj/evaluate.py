@@ -18,7 +18,6 @@ as much as an episode.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import shlex
@@ -189,8 +188,8 @@ def _controller_specs(
     """Build each controller once here, so that a bad name or file fails before any episode runs;
     ``protocol`` ``paper`` switches the heuristics' perception off (:data:`PROTOCOLS`)."""
     from psto_mj.policies import controller_names, make_controller, split_speed_suffix
+    from psto_mj.policies.base import flight_task
     from psto_mj.policies.heuristics import is_heuristic, split_spec
-    from psto_mj.tasks.config import TaskConfig
 
     names = [v.strip() for text in values for v in text.split(",")]
     if not names or not all(names):
@@ -218,14 +217,12 @@ def _controller_specs(
         label += suffix
         while label in {s.label for s in specs}:
             label += "'"
-        psto = getattr(ctrl, "psto", None)
         # A policy perceives through the PSTO grid it was trained with, whatever the default is.
-        own = {"psto": dataclasses.asdict(psto)} if learned and psto and psto != TaskConfig().psto else {}
-        if protocol == "paper" and not learned:
-            own = {"perception": False}
         # A controller with a task of its own (the 1-vs-1 ablation flies one pursuer) meets the
         # same layouts as the others: its rows keep the condition's team size.
-        own.update(ctrl.task_overrides)
+        own = flight_task(ctrl)
+        if protocol == "paper" and not learned:
+            own = {"perception": False, **ctrl.task_overrides}
         source = (
             str(Path(name).resolve()) if path else f"{base}@{params}" if kind else name.lower()
         ) + suffix

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from psto_mj.cli import episode_parser, fail
+from psto_mj.cli import controller_config, controller_from_args, episode_parser, fail
 from psto_mj.policies.rollout import EpisodeResult, run_episode
 from psto_mj.sim2real.logio import LogWriter
 from psto_mj.tasks.lidar import LIDAR_OFFSET
@@ -168,8 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--overwrite", action="store_true", help="replace an existing log")
     args = parser.parse_args(argv)
 
-    from psto_mj.policies import make_controller
-    from psto_mj.tasks import make_config, make_env
+    from psto_mj.tasks import make_env
 
     overrides: dict[str, Any] = {"link.enabled": args.lossy_link}
     if args.no_lidar_noise:
@@ -178,14 +177,8 @@ def main(argv: list[str] | None = None) -> int:
         overrides["episode_steps"] = args.steps
     if not 0.0 <= args.start_time < 2**31:
         fail(parser, f"--start-time must be in [0, 2^31) s, got {args.start_time}")
-    try:
-        config = make_config(args.pursuers, args.obstacles, args.evader_speed, **overrides)
-    except ValueError as err:
-        fail(parser, str(err))
-    try:
-        controller = make_controller(args.controller)
-    except (ValueError, FileNotFoundError) as err:
-        fail(parser, f"--controller: {err}")
+    controller = controller_from_args(parser, args)
+    config = controller_config(parser, args, controller, **overrides)
     env = make_env(config=config, seed=args.seed)
     viz = None
     if args.rrd:

@@ -127,9 +127,15 @@ def boundary_points(
 def load_policy(path: str | Path | None = None) -> Any:
     """A :class:`~psto_mj.policies.learned.LearnedPolicy` on ONNX Runtime (a replay is inference
     only): ``path``, else the shipped policy, else (until one ships) an untrained actor from seed 0,
-    which warns."""
+    which warns. ``PATH+sym`` (``psto+sym``: the shipped one) is that policy averaged with its
+    left-right reflection."""
+    from psto_mj.policies import LEARNED_NAME, REFLECTED_SUFFIX
     from psto_mj.policies.learned import LearnedPolicy, shipped_policy_path
+    from psto_mj.policies.reflected import Reflected
 
+    if path is not None and str(path).lower().endswith(REFLECTED_SUFFIX):
+        base = str(path)[: -len(REFLECTED_SUFFIX)]
+        return Reflected(load_policy(None if base.lower() == LEARNED_NAME else base))
     if path is not None:
         return LearnedPolicy(path, runtime="onnx")
     if shipped_policy_path().is_file():
@@ -453,7 +459,11 @@ def _parser() -> argparse.ArgumentParser:
         "--twist-frame", choices=("auto", "world", "body"), default="auto",
         help="frame of the odometry twist (default auto: the profile's)",
     )  # fmt: skip
-    p.add_argument("--policy", default=None, help="policy .pt/.onnx (default: the shipped policy)")
+    p.add_argument(
+        "--policy", default=None,
+        help="policy .pt/.onnx (default: the shipped policy); PATH+sym or psto+sym: averaged with its "
+        "left-right reflection",
+    )  # fmt: skip
     p.add_argument(
         "--arena-radius", type=float, default=None, help=f"virtual boundary radius, m ({ArenaConfig.radius})"
     )

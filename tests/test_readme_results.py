@@ -126,6 +126,18 @@ PLANNER_TABLE_II = (
     "full-speed student=results/table2_shipped/results.csv",
     "teacher=results/table2_teacher_tuned/results.csv",
 )
+SYM_TABLE_II = (
+    "psto+sym=results/table2_psto_sym/results.csv",
+    "psto+sym seed 2=results/table2_psto_sym_seed2/results.csv",
+    "psto=results/table2_student_la/results.csv",
+    "psto seed 2=results/table2_student_la_seed2/results.csv",
+)
+SYM_2V1 = (
+    "psto+sym=results/psto_sym_2v1/results.csv",
+    "psto+sym seed 2=results/psto_sym_2v1_seed2/results.csv",
+    "psto=results/student_la_2v1/results.csv",
+    "psto seed 2=results/student_la_2v1_seed2/results.csv",
+)
 LOOKAHEAD_TABLE_II = (
     "lookahead=results/table2_lookahead/results.csv",
     "tuned pincer=results/table2_pincer_tuned/results.csv",
@@ -230,6 +242,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         (KEEP_TEAMS_2V1, 20),
         (KEEP_MIX_TABLE_II, 9),
         (LOOKAHEAD_TABLE_II, 9),
+        (SYM_TABLE_II, 9),
+        (SYM_2V1, 20),
         (LOOKAHEAD_2V1, 20),
         (FULL_SPEED_2V1, 20),
         (FULL_SPEED_TABLE_II, 9),
@@ -257,6 +271,8 @@ def test_readme_cause_study_is_the_committed_attribution():
         "keep-teams-2v1",
         "keep-mix-table-ii",
         "lookahead-table-ii",
+        "sym-table-ii",
+        "sym-2v1",
         "lookahead-2v1",
         "full-speed-2v1",
         "full-speed-table-ii",

@@ -20,6 +20,7 @@ import numpy as np
 from psto_mj.evaluation.metrics import ConditionMetrics, aggregate
 from psto_mj.evaluation.paper import paper_value
 from psto_mj.evaluation.parallel import LOCAL, Backend, EnvCache, map_jobs, single_threaded_torch
+from psto_mj.policies.base import controller_task
 
 CHUNK = 5
 """Episodes per job sent to a worker: small enough to balance the load and show progress."""
@@ -50,19 +51,6 @@ class ControllerSpec:
     def reference(self, cond: Condition) -> tuple[float, float | None] | None:
         """The paper's (SR %, CT steps) for this controller in ``cond``; None where it has no such cell."""
         return paper_value(self.paper, cond.speed, cond.obstacles, cond.team_size) if self.paper else None
-
-
-def controller_task(own: dict[str, Any], user: dict[str, Any]) -> dict[str, Any]:
-    """The TaskConfig overrides of a controller's worlds: its ``own`` (its task_overrides), then
-    the ``user``'s on top, so ``--override guard.time_constant=0.5`` changes the guard a policy
-    flies behind instead of being replaced by it. A section given whole on both sides
-    (``guard={...}``) is merged field by field."""
-    out = dict(own)
-    for key, value in user.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            value = controller_task(out[key], value)
-        out[key] = value
-    return out
 
 
 @dataclass

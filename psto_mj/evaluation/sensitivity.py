@@ -34,10 +34,10 @@ from typing import Any
 import numpy as np
 
 from psto_mj.cli import ENV_FLAGS, add_override_flag, fail, flag_error, measurement_parser, parse_assignments
-from psto_mj.evaluation.grid import Condition, controller_task, episode_seed
+from psto_mj.evaluation.grid import Condition, episode_seed
 from psto_mj.evaluation.parallel import map_jobs
 from psto_mj.geometry import heading_to_world
-from psto_mj.policies.base import Controller
+from psto_mj.policies.base import Controller, flight_task
 
 PAIRS = {
     "tiny": ("base", "tiny"),
@@ -101,8 +101,9 @@ def world(controller_name: str, cond: Condition, overrides: dict[str, Any]) -> t
     if key not in _CACHE:
         _CACHE.clear()  # one condition per run: keep one world
         controller = make_controller(controller_name)
-        task = controller_task(controller.task_overrides, overrides)
-        config = make_config(cond.team_size, cond.obstacles, cond.speed, **task)
+        task = flight_task(controller, overrides)
+        team = task.pop("num_pursuers", cond.team_size)  # the 1-vs-1 ablation flies one
+        config = make_config(team, cond.obstacles, cond.speed, **task)
         _CACHE[key] = (controller, make_env(config=config, seed=0))
     return _CACHE[key]
 
@@ -127,7 +128,9 @@ def _episode(job: tuple) -> list[Point]:
     out = []
     for t0 in np.sort(rng.choice(starts, size=min(points, len(starts)), replace=False)):
         prefix = own.commands[:t0]
-        turn, tiny, tiny2 = (rng.normal(0.0, s, cond.team_size) for s in (deviation, epsilon, epsilon))
+        turn, tiny, tiny2 = (
+            rng.normal(0.0, s, env.task.config.num_pursuers) for s in (deviation, epsilon, epsilon)
+        )
         flights = [base] + [fly(Turned(controller, prefix, a, hold)) for a in (tiny, turn, turn + tiny2)]
         scores, captured = zip(*flights, strict=True)
         out.append(Point(episode, int(t0), *scores, captured=captured))

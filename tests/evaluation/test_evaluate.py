@@ -353,7 +353,7 @@ def test_a_user_override_changes_what_a_controller_sets_itself() -> None:
     """A policy's own task (its collision guard) comes first and ``--override`` on top: the user's
     ``guard.time_constant`` is flown, not silently replaced by the policy's guard."""
     from psto_mj.control.guard import GuardConfig
-    from psto_mj.evaluation.grid import controller_task
+    from psto_mj.policies.base import controller_task
     from psto_mj.tasks import make_config
 
     own = {"guard": {"enabled": True, "margin": 0.15, "time_constant": 1.0}}

@@ -289,3 +289,22 @@ def test_a_full_speed_policy_flies_its_directions_at_the_limit_and_records_its_o
     np.testing.assert_allclose(cos[moving], 1.0, atol=1e-9)
     assert np.linalg.norm(mean.command[mean.valid], axis=-1).max() <= vp + 1e-9
     assert not np.allclose(mean.command[ok], full.command[ok])
+
+
+def test_a_reflected_policy_replays_the_average_of_the_policy_and_its_reflection():
+    """``--policy psto+sym``: each recorded action is the reflection average of the shipped policy
+    on the recorded PSTO and proprioception, and differs from the plain policy's."""
+    from psto_mj.perception.reflection import reflect_commands, reflect_proprio, reflect_psto
+    from psto_mj.policies.reflected import Reflected
+
+    sym = load_policy("psto+sym")
+    assert isinstance(sym, Reflected) and sym.inner.full_speed
+    out = replay_log(scenes.DATA / "delays", [0, 1], 2, sym)
+    ok = out.valid.all(axis=1)
+    psto, proprio = out.psto[ok].reshape(-1, *CFG.shape), out.proprio[ok].reshape(-1, 12)
+    plain = load_policy(None)
+    mine = plain.act_arrays(psto, proprio)
+    mirrored = reflect_commands(plain.act_arrays(reflect_psto(psto, CFG), reflect_proprio(proprio)))
+    np.testing.assert_allclose(out.action[ok].reshape(-1, 2), 0.5 * (mine + mirrored), atol=1e-5)
+    assert np.abs(mine - mirrored).max() > 1e-3
+    np.testing.assert_allclose(out.command[ok], sym.inner.flown(out.action[ok], sym.max_speed), atol=1e-9)

@@ -1,0 +1,72 @@
+"""A PSTO policy averaged with its left-right reflection (``--controller psto+sym``).
+
+Every observation is also fed to the actor reflected (:mod:`psto_mj.perception.reflection`: world
+y -> -y, which maps each episode to another just as likely), and the reflected command, reflected
+back, is averaged with the plain one. The result is exactly left-right symmetric: in the
+reflection of a world it flies the reflection of what it flies here, which the plain actor does
+only as far as training made it. One batch of twice the rows: the cost is the actor's, not the
+simulator's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from psto_mj.perception.reflection import reflect_commands, reflect_proprio, reflect_psto
+from psto_mj.policies.base import Controller
+from psto_mj.policies.learned import LearnedPolicy
+from psto_mj.tasks.config import TaskConfig
+
+__all__ = ["Reflected"]
+
+REFLECTABLE_GROUPS = ("psto", "proprio")
+"""The observation groups whose reflection is known; an actor reading others cannot be reflected."""
+
+
+class Reflected(Controller):
+    """``inner``, a policy on the PSTO and proprioception, averaged with its reflection."""
+
+    def __init__(self, inner: LearnedPolicy) -> None:
+        if sorted(inner.obs_groups) != sorted(REFLECTABLE_GROUPS):
+            raise ValueError(
+                f"a {inner.kind} policy reads {', '.join(inner.obs_groups)}; only a policy on "
+                f"{' and '.join(REFLECTABLE_GROUPS)} alone (psto, a PSTO student) can be reflected"
+            )
+        self.inner = inner
+        self.name = f"{inner.name}+sym"
+        self.task_overrides = inner.task_overrides
+        self.psto = inner.psto  # the grid the policy perceives through, as for the inner one
+
+    # What a log replay reads of a policy, as the inner one has it.
+    kind = property(lambda self: self.inner.kind)
+    obs_groups = property(lambda self: self.inner.obs_groups)
+    meta = property(lambda self: self.inner.meta)
+    max_speed = property(lambda self: self.inner.max_speed)
+
+    def flown(self, action: np.ndarray, max_speed: float) -> np.ndarray:
+        """The commands the drones fly for ``action``, as the inner policy flies its own."""
+        return self.inner.flown(action, max_speed)
+
+    def reset(self, config: TaskConfig) -> None:
+        super().reset(config)
+        self.inner.reset(config)
+
+    def act_arrays(self, psto: np.ndarray, proprio: np.ndarray, **_: object) -> np.ndarray:
+        """The actor's outputs (N, 2) for PSTO (N, 2, rows, cols) and proprioception (N, 12),
+        averaged with those of the reflected observations; before the speed limit."""
+        psto, proprio = np.asarray(psto), np.asarray(proprio)
+        n = len(psto)
+        both = self.inner.act_groups(
+            {
+                "psto": np.concatenate([psto, reflect_psto(psto, self.inner.psto)]),
+                "proprio": np.concatenate([proprio, reflect_proprio(proprio)]),
+            }
+        )
+        return 0.5 * (both[:n] + reflect_commands(both[n:]))
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        action = self.act_arrays(obs["psto"], obs["proprio"])
+        if not self.inner.full_speed:
+            return action  # the task clips it to its speed limit, as for the plain policy
+        config = getattr(self, "config", None)
+        return self.flown(action, config.pursuer_max_speed if config else self.max_speed)

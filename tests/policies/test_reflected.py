@@ -1,0 +1,78 @@
+"""``psto+sym``: the shipped policy averaged with its left-right reflection is exactly symmetric,
+is that average, flies like the policy, and is refused where no reflection is known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from psto_mj.perception.reflection import reflect_commands, reflect_proprio, reflect_psto
+from psto_mj.policies import make_controller, split_speed_suffix
+from psto_mj.policies.reflected import Reflected
+from psto_mj.policies.rollout import run_episode
+from psto_mj.tasks import make_env
+
+
+@pytest.fixture(scope="module")
+def sym() -> Reflected:
+    return make_controller("psto+sym")
+
+
+def _observation(seed: int, n: int = 3) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    psto = np.zeros((n, 2, 6, 120), np.float32)
+    psto[:, 0] = rng.uniform(0, 10, (n, 6, 120)) * (rng.random((n, 6, 120)) < 0.2)
+    psto[:, 1, 1, rng.integers(0, 120, n)] = 1.5  # an evader's peak
+    proprio = rng.normal(size=(n, 12)).astype(np.float32)
+    proprio[:, :4] /= np.linalg.norm(proprio[:, :4], axis=1, keepdims=True)
+    return {"psto": psto, "proprio": proprio}
+
+
+def test_it_flies_the_reflection_of_its_commands_in_the_reflected_world(sym):
+    env = make_env(2, 3, 2.0, seed=0)
+    sym.reset(env.task.config)
+    obs = _observation(1)
+    mirrored = {"psto": reflect_psto(obs["psto"], sym.psto), "proprio": reflect_proprio(obs["proprio"])}
+    here, there = sym.act(obs), sym.act(mirrored)
+    np.testing.assert_allclose(there, reflect_commands(here), atol=1e-6)
+    # The plain policy is not symmetric; were it, the average would change nothing.
+    plain = sym.inner.act(mirrored) - reflect_commands(sym.inner.act(obs))
+    assert np.abs(plain).max() > 1e-3
+    # A command is the average of the two directions, at the speed limit like the policy's own.
+    raw = sym.inner.act_groups(obs)
+    mean = 0.5 * (raw + reflect_commands(sym.inner.act_groups(mirrored)))
+    np.testing.assert_allclose(sym.act_arrays(obs["psto"], obs["proprio"]), mean, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(here, axis=1), env.task.config.pursuer_max_speed, rtol=1e-6)
+    np.testing.assert_allclose(here, sym.inner.flown(mean, env.task.config.pursuer_max_speed), atol=1e-6)
+
+
+def test_a_symmetric_observation_gives_a_command_straight_ahead_or_back(sym):
+    obs = _observation(2)
+    obs["psto"] = 0.5 * (obs["psto"] + reflect_psto(obs["psto"], sym.psto))
+    obs["proprio"][:, [1, 3, 5, 7, 9, 11]] = 0.0
+    assert np.abs(sym.act_arrays(obs["psto"], obs["proprio"])[:, 1]).max() < 1e-6
+
+
+def test_it_chases_and_the_same_seed_flies_the_same_episode(sym, closest_approach):
+    d0, closest, outcome = closest_approach(sym)
+    assert closest < d0 - 1.0 or outcome == "capture"
+    env = make_env(2, 3, 1.0, seed=0, episode_steps=60)
+    runs = [run_episode(env, sym, seed=11) for _ in range(2)]
+    assert (runs[0].outcome, runs[0].steps, runs[0].episode_return) == (
+        runs[1].outcome,
+        runs[1].steps,
+        runs[1].episode_return,
+    )
+
+
+def test_names_suffixes_and_what_cannot_be_reflected():
+    assert split_speed_suffix("runs/a/model_1.pt+full+sym") == ("runs/a/model_1.pt", "+full+sym")
+    assert split_speed_suffix("psto+SYM") == ("psto", "+sym")
+    full = make_controller("psto+mean+sym")
+    assert isinstance(full, Reflected) and full.name == "psto+mean+sym" and not full.inner.full_speed
+    with pytest.raises(ValueError, match=r"reads critic; only a policy on psto and proprio"):
+        make_controller("teacher+sym")
+    with pytest.raises(ValueError, match=r"\+sym applies to a PSTO policy"):
+        make_controller("apf+sym")
+    with pytest.raises(ValueError, match=r"psto\+sym\+full: put \+sym last \(psto\+full\+sym\)"):
+        make_controller("psto+sym+full")
