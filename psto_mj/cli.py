@@ -4,8 +4,10 @@
 - :func:`parse_assignments`: ``KEY=VALUE`` flags (``--set``, ``--override``), values as JSON;
 - :func:`parse_list`: comma-separated values (``--speeds``, ``--team-sizes``);
 - :func:`flag_error`: a config error re-worded to name the flag that set the bad field;
-- :func:`episode_parser`, :func:`add_env_arguments`, :func:`env_from_args`: the flags that pick
-  a controller and an episode's conditions (render, the recorder).
+- :func:`episode_parser`, :func:`add_env_arguments`, :func:`env_from_args` (with
+  :func:`controller_from_args` and :func:`controller_config`): the flags that pick a controller
+  and an episode's conditions, and the world it flies in, its own task included (render, the
+  recorder).
 """
 
 from __future__ import annotations
