@@ -138,6 +138,12 @@ SYM_2V1 = (
     "psto=results/student_la_2v1/results.csv",
     "psto seed 2=results/student_la_2v1_seed2/results.csv",
 )
+SYM_STUDENT_TABLE_II = (
+    "student_sym=results/table2_student_sym/results.csv",
+    "student_sym seed 2=results/table2_student_sym_seed2/results.csv",
+    "psto+sym=results/table2_psto_sym/results.csv",
+    "psto+sym seed 2=results/table2_psto_sym_seed2/results.csv",
+)
 LOOKAHEAD_TABLE_II = (
     "lookahead=results/table2_lookahead/results.csv",
     "tuned pincer=results/table2_pincer_tuned/results.csv",
@@ -244,6 +250,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         (LOOKAHEAD_TABLE_II, 9),
         (SYM_TABLE_II, 9),
         (SYM_2V1, 20),
+        (SYM_STUDENT_TABLE_II, 9),
         (LOOKAHEAD_2V1, 20),
         (FULL_SPEED_2V1, 20),
         (FULL_SPEED_TABLE_II, 9),
@@ -273,6 +280,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         "lookahead-table-ii",
         "sym-table-ii",
         "sym-2v1",
+        "sym-student-table-ii",
         "lookahead-2v1",
         "full-speed-2v1",
         "full-speed-table-ii",
