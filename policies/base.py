@@ -69,6 +69,16 @@ def flight_task(controller: Controller, user: dict[str, Any] | None = None) -> d
     return controller_task(own, user or {})
 
 
+def flight_config(task: dict[str, Any], team: int, obstacles: int, speed: float) -> TaskConfig:
+    """The TaskConfig of a cell (``team`` pursuers, ``obstacles``, evader ``speed``) flown with the
+    overrides ``task`` (:func:`flight_task`); a controller's own ``num_pursuers`` (the 1-vs-1
+    ablation flies one) replaces ``team``."""
+    from psto_mj.tasks import make_config
+
+    task = dict(task)
+    return make_config(task.pop("num_pursuers", team), obstacles, speed, **task)
+
+
 @dataclass
 class PursuerView:
     """One pursuer's on-board information, in world-frame planar coordinates."""

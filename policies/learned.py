@@ -515,9 +515,13 @@ class LearnedPolicy(Controller):
         return self._plain_module
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        action = self.act_groups({g: obs.get(GROUP_KEYS[g]) for g in self.obs_groups})
+        return self.command(self.act_groups({g: obs.get(GROUP_KEYS[g]) for g in self.obs_groups}))
+
+    def command(self, action: np.ndarray) -> np.ndarray:
+        """The env action for the actor's output ``action`` (N, 2): at the task's speed limit with
+        :attr:`full_speed`, else as it is (the task clips it to its speed limit)."""
         if not self.full_speed:
-            return action  # the task clips it to its speed limit
+            return action
         config = getattr(self, "config", None)  # reset() gives the task's limit; else the actor's
         return self.flown(action, config.pursuer_max_speed if config else self.max_speed)
 

@@ -35,17 +35,14 @@ class Reflected(Controller):
         self.inner = inner
         self.name = f"{inner.name}+sym"
         self.task_overrides = inner.task_overrides
-        self.psto = inner.psto  # the grid the policy perceives through, as for the inner one
 
-    # What a log replay reads of a policy, as the inner one has it.
+    # What the evaluation (the PSTO grid) and a log replay read of a policy, as the inner one has it.
+    psto = property(lambda self: self.inner.psto)
     kind = property(lambda self: self.inner.kind)
     obs_groups = property(lambda self: self.inner.obs_groups)
     meta = property(lambda self: self.inner.meta)
     max_speed = property(lambda self: self.inner.max_speed)
-
-    def flown(self, action: np.ndarray, max_speed: float) -> np.ndarray:
-        """The commands the drones fly for ``action``, as the inner policy flies its own."""
-        return self.inner.flown(action, max_speed)
+    flown = property(lambda self: self.inner.flown)
 
     def reset(self, config: TaskConfig) -> None:
         super().reset(config)
@@ -65,8 +62,4 @@ class Reflected(Controller):
         return 0.5 * (both[:n] + reflect_commands(both[n:]))
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        action = self.act_arrays(obs["psto"], obs["proprio"])
-        if not self.inner.full_speed:
-            return action  # the task clips it to its speed limit, as for the plain policy
-        config = getattr(self, "config", None)
-        return self.flown(action, config.pursuer_max_speed if config else self.max_speed)
+        return self.inner.command(self.act_arrays(obs["psto"], obs["proprio"]))  # as the plain policy

@@ -143,12 +143,11 @@ def controller_from_args(parser: argparse.ArgumentParser, args: argparse.Namespa
 def controller_config(parser: argparse.ArgumentParser, args: argparse.Namespace, controller, **overrides):
     """The TaskConfig of ``add_env_arguments``' flags with ``controller``'s own task (its PSTO
     grid, its collision guard, the 1-vs-1 ablation's one pursuer) and ``overrides`` on top."""
-    from psto_mj.policies.base import flight_task
-    from psto_mj.tasks import make_config
+    from psto_mj.policies.base import flight_config, flight_task
 
-    task = flight_task(controller, overrides)
-    team = task.pop("num_pursuers", args.pursuers)
     try:
-        return make_config(team, args.obstacles, args.evader_speed, **task)
+        return flight_config(
+            flight_task(controller, overrides), args.pursuers, args.obstacles, args.evader_speed
+        )
     except ValueError as err:
         fail(parser, flag_error(err, "TaskConfig", ENV_FLAGS))

@@ -20,7 +20,7 @@ import numpy as np
 from psto_mj.evaluation.metrics import ConditionMetrics, aggregate
 from psto_mj.evaluation.paper import paper_value
 from psto_mj.evaluation.parallel import LOCAL, Backend, EnvCache, map_jobs, single_threaded_torch
-from psto_mj.policies.base import controller_task
+from psto_mj.policies.base import controller_task, flight_config
 
 CHUNK = 5
 """Episodes per job sent to a worker: small enough to balance the load and show progress."""
@@ -102,15 +102,13 @@ _CONTROLLERS: dict[str, Any] = {}
 def _run_job(job: _Job) -> list[EpisodeRecord]:
     from psto_mj.policies import make_controller
     from psto_mj.policies.rollout import run_episode
-    from psto_mj.tasks import make_config, make_env
+    from psto_mj.tasks import make_env
 
     cond, spec = job.condition, job.controller
 
     def build() -> Any:
         overrides = controller_task(json.loads(spec.task_overrides), json.loads(job.overrides))
-        # A controller's own task may change the team (the 1-vs-1 ablation flies one pursuer).
-        team = overrides.pop("num_pursuers", cond.team_size)
-        cfg = make_config(team, cond.obstacles, cond.speed, **overrides)
+        cfg = flight_config(overrides, cond.team_size, cond.obstacles, cond.speed)
         return make_env(config=cfg, seed=0)
 
     env = _ENVS.get((cond, job.overrides, spec.task_overrides), build)

@@ -37,7 +37,7 @@ from psto_mj.cli import ENV_FLAGS, add_override_flag, fail, flag_error, measurem
 from psto_mj.evaluation.grid import Condition, episode_seed
 from psto_mj.evaluation.parallel import map_jobs
 from psto_mj.geometry import heading_to_world
-from psto_mj.policies.base import Controller, flight_task
+from psto_mj.policies.base import Controller, flight_config, flight_task
 
 PAIRS = {
     "tiny": ("base", "tiny"),
@@ -95,15 +95,13 @@ def world(controller_name: str, cond: Condition, overrides: dict[str, Any]) -> t
     """The controller and the environment of ``cond`` it flies in (its own task overrides, the
     user's ``overrides`` on top); the last one built is kept for the next call in this process."""
     from psto_mj.policies import make_controller
-    from psto_mj.tasks import make_config, make_env
+    from psto_mj.tasks import make_env
 
     key = json.dumps([controller_name, asdict(cond), overrides])
     if key not in _CACHE:
         _CACHE.clear()  # one condition per run: keep one world
         controller = make_controller(controller_name)
-        task = flight_task(controller, overrides)
-        team = task.pop("num_pursuers", cond.team_size)  # the 1-vs-1 ablation flies one
-        config = make_config(team, cond.obstacles, cond.speed, **task)
+        config = flight_config(flight_task(controller, overrides), cond.team_size, cond.obstacles, cond.speed)
         _CACHE[key] = (controller, make_env(config=config, seed=0))
     return _CACHE[key]
 
