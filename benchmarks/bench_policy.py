@@ -6,7 +6,8 @@ Uses the shipped policy when present (else an untrained actor of the same archit
 cost does not depend on the weights). The paper reports 1.26 ms on an i7-1360P; the target
 here is <= 0.5 ms. Also times the whole onboard step for one pursuer: PSTO encoding of a
 20,000-point cloud plus inference, and ``psto+sym``: the policy and its reflection in one batch
-of two rows, averaged (``policies.reflected.Reflected``).
+of two rows, averaged (``policies.reflected.Reflected``), and the same average exported as one
+ONNX graph (``export_onnx(..., symmetric=True)``).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ def main() -> None:
         warnings.simplefilter("ignore")
         policy = LearnedPolicy(path) if path else LearnedPolicy.untrained(0)
         onnx_path = policy.export_onnx("/tmp/psto_bench_policy.onnx")
+        sym_graph = LearnedPolicy(policy.export_onnx("/tmp/psto_bench_policy_sym.onnx", symmetric=True))
     onnx = LearnedPolicy(onnx_path)
     sym_torch, sym_onnx = Reflected(policy), Reflected(onnx)
     rng = np.random.default_rng(0)
@@ -68,6 +70,10 @@ def main() -> None:
         (
             "ONNX Runtime, + reflection",
             median_ms(lambda: sym_onnx.act_arrays(psto, proprio), args.repeats),
+        ),
+        (
+            "ONNX Runtime, the reflection in the graph (--sym export)",
+            median_ms(lambda: sym_graph.act_arrays(psto, proprio), args.repeats),
         ),
         (
             "encode 20k points + ONNX",

@@ -142,7 +142,7 @@ def _at_speed(key: str, suffix: str, full: bool) -> Controller:
 def _reflected(key: str) -> Controller:
     """The PSTO policy ``key`` averaged with its left-right reflection."""
     from psto_mj.policies.learned import LearnedPolicy
-    from psto_mj.policies.reflected import Reflected
+    from psto_mj.policies.reflected import reflected
 
     policy = make_controller(key)
     if not isinstance(policy, LearnedPolicy):
@@ -150,7 +150,7 @@ def _reflected(key: str) -> Controller:
             f"{key}{REFLECTED_SUFFIX}: {REFLECTED_SUFFIX} applies to a PSTO policy (psto or a .pt / "
             f".onnx file of one), not to {key!r}"
         )
-    return Reflected(policy)
+    return reflected(policy)
 
 
 __all__ = [

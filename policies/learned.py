@@ -28,6 +28,7 @@ from tensordict import TensorDict
 
 from psto_mj.control.controllers import at_speed_limit, clip_speed
 from psto_mj.perception.psto import PSTOConfig
+from psto_mj.perception.reflection import PROPRIO_SIGNS, mirror_columns
 from psto_mj.policies.actor import actor_obs_example
 from psto_mj.policies.base import GROUP_KEYS, Controller
 from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError, library_mismatch
@@ -40,6 +41,9 @@ PROVENANCE = ("iteration", "stage", "samples", "wall_time", "task", "teacher", "
 policy a student learned from (``training.checkpoints.teacher_provenance``), ``demonstrator`` the
 warm start's (:func:`demonstrator_provenance`)."""
 FULL_SPEED_KEY = "full_speed"
+SYMMETRIC_KEY = "symmetric"
+"""Metadata entry of an ONNX export whose graph averages the actor with its left-right reflection
+(``export_onnx(..., symmetric=True)``: what ``PATH+sym`` flies, in one session call)."""
 """A policy file's flight setting: every command flown at the speed limit (:class:`LearnedPolicy`)."""
 RUNTIMES = ("torch", "onnx")
 SHIPPED_POLICIES = {
@@ -395,19 +399,30 @@ class LearnedPolicy(Controller):
         if sibling.is_file():
             with contextlib.suppress(Exception):  # unreadable or foreign: export instead
                 model = onnx.load(str(sibling))
-                if (_onnx_info(model) or {}).get("source_sha256") == _sha256(self.path):
+                info = _onnx_info(model) or {}
+                # A symmetric export flies another policy (the reflection average): not this one.
+                if info.get("source_sha256") == _sha256(self.path) and not info.get(SYMMETRIC_KEY):
                     self._session = _session(model)
                     return
         self._session = _session(self._onnx_model())
 
-    def _onnx_model(self) -> Any:
+    def _onnx_model(self, symmetric: bool = False) -> Any:
         """This actor as an ONNX model (inputs ``obs`` [, ``psto``], outputs ``actions`` and, for a
-        Beta head, ``distribution``: the raw parameters before softplus) with its configuration."""
+        Beta head, ``distribution``: the raw parameters before softplus) with its configuration;
+        ``symmetric``: the actor averaged with its reflection (:class:`_ReflectionAverage`)."""
         import dataclasses
 
         import onnx
 
-        wrapper = _WithDistribution(self.actor.as_onnx().eval())
+        graph = self.actor.as_onnx().eval()
+        if symmetric:
+            if sorted(self.obs_groups) != ["proprio", "psto"]:
+                raise ValueError(
+                    f"a {self.kind} policy reads {', '.join(self.obs_groups)}; only a PSTO policy "
+                    "(psto and proprio alone) has a reflection to average with"
+                )
+            graph = _ReflectionAverage(graph, self.psto)
+        wrapper = _WithDistribution(graph)
         buf = io.BytesIO()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation chatter
@@ -430,6 +445,7 @@ class LearnedPolicy(Controller):
         }
         info.update({k: v for k, v in self.meta.items() if k in PROVENANCE and k != "task"})
         info[FULL_SPEED_KEY] = self.full_speed
+        info[SYMMETRIC_KEY] = symmetric
         info.update(self.task_overrides)
         if self.path is not None:
             info["source_sha256"] = _sha256(self.path)
@@ -551,10 +567,14 @@ class LearnedPolicy(Controller):
         save_checkpoint(path, payload)
         return path
 
-    def export_onnx(self, path: str | Path) -> Path:
+    def export_onnx(self, path: str | Path, symmetric: bool = False) -> Path:
         """Write this actor as ONNX (PSTO actor: inputs ``obs`` = proprio (N, 12) and ``psto``;
         teacher: ``obs`` = global_state; outputs ``actions`` and, for a Beta head, ``distribution``)
-        with its configuration, and the SHA-256 of the checkpoint it came from, in the metadata."""
+        with its configuration, and the SHA-256 of the checkpoint it came from, in the metadata.
+
+        ``symmetric`` (a PSTO actor only): the graph flies what ``PATH+sym`` flies, the actor's
+        output averaged with that of the reflected observation, reflected back
+        (:mod:`psto_mj.policies.reflected`); ``distribution`` is then the plain observation's."""
         import onnx
 
         if self.actor is None:
@@ -562,7 +582,7 @@ class LearnedPolicy(Controller):
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.onnx")
-        onnx.save(self._onnx_model(), str(tmp))
+        onnx.save(self._onnx_model(symmetric), str(tmp))
         tmp.replace(path)
         return path
 
@@ -591,7 +611,43 @@ class _WithDistribution(torch.nn.Module):
 
     def forward(self, *inputs: torch.Tensor) -> Any:
         out = self.inner(*inputs)
-        return (out, self._raw) if self.has_distribution else out
+        if not self.has_distribution:
+            return out
+        plain_rows = getattr(self.inner, "plain_rows", None)  # a reflection average ran 2N rows
+        return out, (plain_rows(self._raw) if plain_rows else self._raw)
+
+
+class _ReflectionAverage(torch.nn.Module):
+    """A PSTO actor's export module averaged with its left-right reflection, in one graph: the
+    torch form of :class:`psto_mj.policies.reflected.Reflected`, from the same column map and
+    sign vector (:mod:`psto_mj.perception.reflection`)."""
+
+    def __init__(self, inner: torch.nn.Module, psto: PSTOConfig) -> None:
+        super().__init__()
+        self.inner = inner
+        self.register_buffer("columns", torch.as_tensor(mirror_columns(psto), dtype=torch.long))
+        self.register_buffer("signs", torch.from_numpy(PROPRIO_SIGNS.copy()))
+        self.register_buffer("command_signs", torch.tensor([1.0, -1.0]))
+        # What _WithDistribution hooks and reads, as the plain export module has them.
+        for name in ("mlp", "deterministic_output"):
+            if hasattr(inner, name):
+                setattr(self, name, getattr(inner, name))
+        self.input_names, self.output_names = inner.input_names, inner.output_names
+
+    def get_dummy_inputs(self) -> Any:
+        return self.inner.get_dummy_inputs()
+
+    @staticmethod
+    def plain_rows(both: torch.Tensor) -> torch.Tensor:
+        """The first N of 2N rows (the plain observations)."""
+        return both.reshape(2, -1, *both.shape[1:])[0]
+
+    def forward(self, obs: torch.Tensor, psto: torch.Tensor) -> torch.Tensor:
+        both = self.inner(
+            torch.cat([obs, obs * self.signs]), torch.cat([psto, psto.index_select(-1, self.columns)])
+        )
+        pair = both.reshape(2, -1, both.shape[-1])
+        return 0.5 * (pair[0] + pair[1] * self.command_signs)
 
 
 def _onnx_info(model: Any) -> dict[str, Any] | None:
@@ -635,13 +691,25 @@ def main(argv: list[str] | None = None) -> int:
     speed.add_argument(
         "--mean-speed", action="store_true", help="the written policy flies the actor's mean command as it is"
     )
+    parser.add_argument(
+        "--sym",
+        action="store_true",
+        help="OUT.onnx only: a graph that averages a PSTO actor with its left-right reflection "
+        "(what PATH+sym flies, in one ONNX Runtime call)",
+    )
     args = parser.parse_args(argv)
+    if args.sym and not args.out.lower().endswith(".onnx"):
+        parser.error(f"--sym writes an ONNX graph; give OUT.onnx, not {args.out} (or fly PATH+sym)")
     full_speed = True if args.full_speed else False if args.mean_speed else None
     try:
         policy = LearnedPolicy(args.checkpoint, full_speed=full_speed)
     except (FileNotFoundError, PolicyLoadError) as err:
         parser.error(str(err))
-    out = policy.export_onnx(args.out) if args.out.endswith(".onnx") else policy.save(args.out)
+    try:
+        onnx_out = args.out.lower().endswith(".onnx")
+        out = policy.export_onnx(args.out, args.sym) if onnx_out else policy.save(args.out)
+    except ValueError as err:
+        parser.error(str(err))
     print(f"{out} ({out.stat().st_size / 1e6:.2f} MB)")
     return 0
 

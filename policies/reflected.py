@@ -14,10 +14,10 @@ import numpy as np
 
 from psto_mj.perception.reflection import reflect_commands, reflect_proprio, reflect_psto
 from psto_mj.policies.base import Controller
-from psto_mj.policies.learned import LearnedPolicy
+from psto_mj.policies.learned import SYMMETRIC_KEY, LearnedPolicy
 from psto_mj.tasks.config import TaskConfig
 
-__all__ = ["Reflected"]
+__all__ = ["Reflected", "reflected"]
 
 REFLECTABLE_GROUPS = ("psto", "proprio")
 """The observation groups whose reflection is known; an actor reading others cannot be reflected."""
@@ -63,3 +63,10 @@ class Reflected(Controller):
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return self.inner.command(self.act_arrays(obs["psto"], obs["proprio"]))  # as the plain policy
+
+
+def reflected(policy: LearnedPolicy) -> Controller:
+    """``policy`` averaged with its reflection: :class:`Reflected`, or the policy itself where it
+    is a symmetric ONNX export already (``export_onnx(..., symmetric=True)``), which the average
+    would leave as it is at twice the cost."""
+    return policy if policy.meta.get(SYMMETRIC_KEY) else Reflected(policy)

@@ -131,11 +131,11 @@ def load_policy(path: str | Path | None = None) -> Any:
     left-right reflection."""
     from psto_mj.policies import LEARNED_NAME, REFLECTED_SUFFIX
     from psto_mj.policies.learned import LearnedPolicy, shipped_policy_path
-    from psto_mj.policies.reflected import Reflected
+    from psto_mj.policies.reflected import reflected
 
     if path is not None and str(path).lower().endswith(REFLECTED_SUFFIX):
         base = str(path)[: -len(REFLECTED_SUFFIX)]
-        return Reflected(load_policy(None if base.lower() == LEARNED_NAME else base))
+        return reflected(load_policy(None if base.lower() == LEARNED_NAME else base))
     if path is not None:
         return LearnedPolicy(path, runtime="onnx")
     if shipped_policy_path().is_file():

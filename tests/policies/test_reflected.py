@@ -76,3 +76,49 @@ def test_names_suffixes_and_what_cannot_be_reflected():
         make_controller("apf+sym")
     with pytest.raises(ValueError, match=r"psto\+sym\+full: put \+sym last \(psto\+full\+sym\)"):
         make_controller("psto+sym+full")
+
+
+@pytest.fixture(scope="module")
+def sym_onnx(tmp_path_factory, sym):
+    from psto_mj.policies.learned import LearnedPolicy
+
+    path = sym.inner.export_onnx(tmp_path_factory.mktemp("sym") / "psto_sym.onnx", symmetric=True)
+    return path, LearnedPolicy(path)
+
+
+def test_the_symmetric_onnx_export_is_the_average_in_one_graph(sym, sym_onnx):
+    from psto_mj.policies.learned import LearnedPolicy
+
+    path, graph = sym_onnx
+    obs = _observation(3, n=4)
+    here = graph.act_arrays(obs["psto"], obs["proprio"])
+    np.testing.assert_allclose(here, sym.act_arrays(obs["psto"], obs["proprio"]), atol=1e-5)
+    # Its Beta parameters are the plain observation's, as the plain export's are.
+    plain = LearnedPolicy(sym.inner.path, runtime="onnx")
+    plain.act_arrays(obs["psto"], obs["proprio"])
+    np.testing.assert_allclose(graph.last_distribution, plain.last_distribution, atol=1e-5)
+    mirrored = graph.act_arrays(reflect_psto(obs["psto"], graph.psto), reflect_proprio(obs["proprio"]))
+    np.testing.assert_allclose(mirrored, reflect_commands(here), atol=1e-5)
+    # One row at a time gives what the batch gave: the graph pairs each row with its own reflection.
+    np.testing.assert_allclose(graph.act_arrays(obs["psto"][2:3], obs["proprio"][2:3]), here[2:3], atol=1e-6)
+    # +sym on it is the file itself (averaging a symmetric policy again changes nothing); the
+    # checkpoint's ONNX runtime does not take a symmetric sibling for its own export.
+    assert graph.meta["symmetric"] is True and make_controller(f"{path}+sym").name == "psto_sym"
+    sibling = path.with_name("psto_policy.pt")
+    sibling.write_bytes(sym.inner.path.read_bytes())
+    path.replace(sibling.with_suffix(".onnx"))
+    onnx_runtime = LearnedPolicy(sibling, runtime="onnx")
+    np.testing.assert_allclose(
+        onnx_runtime.act_groups(obs), sym.inner.act_groups(obs), atol=1e-5
+    )  # the plain actor, exported in memory
+
+
+def test_the_symmetric_export_refuses_what_has_no_reflection(tmp_path):
+    from psto_mj.policies.learned import LearnedPolicy
+    from psto_mj.policies.learned import main as export_main
+
+    with pytest.raises(ValueError, match=r"a teacher policy reads critic; only a PSTO policy"):
+        LearnedPolicy(shipped="teacher").export_onnx(tmp_path / "t.onnx", symmetric=True)
+    with pytest.raises(SystemExit):
+        export_main([str(LearnedPolicy().path), str(tmp_path / "p.pt"), "--sym"])
+    assert not (tmp_path / "p.pt").exists() and not (tmp_path / "t.onnx").exists()
