@@ -101,6 +101,11 @@ def episode_parser(prog: str, description: str) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=prog, description=description)
     add_env_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    add_override_flag(
+        parser,
+        "TaskConfig field, repeatable, as psto_mj.evaluate takes it (e.g. evader.brake=true, the "
+        "evaluation's braking evader at 2.0 m/s)",
+    )
     return parser
 
 
@@ -142,12 +147,15 @@ def controller_from_args(parser: argparse.ArgumentParser, args: argparse.Namespa
 
 def controller_config(parser: argparse.ArgumentParser, args: argparse.Namespace, controller, **overrides):
     """The TaskConfig of ``add_env_arguments``' flags with ``controller``'s own task (its PSTO
-    grid, its collision guard, the 1-vs-1 ablation's one pursuer) and ``overrides`` on top."""
+    grid, its collision guard, the 1-vs-1 ablation's one pursuer), ``overrides`` on top and the
+    ``--override`` flags (where the parser has them) on top of those."""
     from psto_mj.policies.base import flight_config, flight_task
 
     try:
-        return flight_config(
-            flight_task(controller, overrides), args.pursuers, args.obstacles, args.evader_speed
-        )
+        user = {**overrides, **parse_assignments(getattr(args, "override", []), "--override")}
     except ValueError as err:
-        fail(parser, flag_error(err, "TaskConfig", ENV_FLAGS))
+        fail(parser, str(err))
+    try:
+        return flight_config(flight_task(controller, user), args.pursuers, args.obstacles, args.evader_speed)
+    except ValueError as err:  # a field no flag names came from --override
+        fail(parser, flag_error(err, "TaskConfig", ENV_FLAGS, "--override" if user else None))

@@ -39,3 +39,11 @@ def test_a_bad_team_size_still_names_its_flag(capsys):
     with pytest.raises(SystemExit) as err:
         env_from_args(*_args("--controller", "janosov", "--pursuers", "7"))
     assert err.value.code == 2 and "--pursuers" in capsys.readouterr().err
+
+
+def test_override_flags_go_on_top_of_the_tools_own_overrides():
+    parser, args = _args(
+        "--controller", "psto", "--override", "link.enabled=true", "--override", "evader.brake=true"
+    )
+    config = controller_config(parser, args, make_controller("psto"), **{"link.enabled": False})
+    assert config.link.enabled and config.evader.brake and config.guard.enabled
