@@ -157,6 +157,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--compare", action="store_true", help="all controllers side by side in one table")
     p.add_argument("--seed", type=int, default=0, help="base seed of the episode layouts, >= 0 (default: 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary line")
+    p.add_argument(
+        "--failure-figures",
+        type=int,
+        default=0,
+        metavar="N",
+        help="draw the first N failed episodes of every controller and cell from above, with the "
+        "render command of each, under OUT/failures/ (default: 0, none)",
+    )
     adv = p.add_argument_group("advanced (tests, quick looks, other task settings)")
     adv.add_argument(
         "--episode-steps", type=int, metavar="N", help="time limit in policy steps (default: 300 = 30 s)"
@@ -315,6 +323,7 @@ def main(argv: list[str] | None = None) -> None:
         ("--episodes", args.episodes, 1),
         ("--workers", args.workers, 1),
         ("--seed", args.seed, 0),
+        ("--failure-figures", args.failure_figures, 0),
     ):
         if value is not None and value < low:
             fail(parser, f"{flag}: must be an integer >= {low}, got {value}")
@@ -359,6 +368,14 @@ def main(argv: list[str] | None = None) -> None:
     write_outputs(out, run, specs, conds, records)
     if not args.no_episodes:
         write_run(out, run, records)
+    if args.failure_figures:
+        from psto_mj.evaluation.figures import FOLDER, failure_figures
+
+        figures = failure_figures(out, specs, records, overrides, args.failure_figures)
+        if not args.quiet:
+            print(f"drew {len(figures)} failed episodes in {out / FOLDER}/ (index.md: their render commands)")
+        if not all(f.reproduced for f in figures):
+            print("warning: some episodes ended otherwise when flown again (see index.md)", file=sys.stderr)
     if not args.quiet:
         rate = len(records) / wall
         print(

@@ -99,6 +99,12 @@ _ENVS = EnvCache(ENV_CACHE)
 _CONTROLLERS: dict[str, Any] = {}
 
 
+def cell_config(spec: ControllerSpec, cond: Condition, overrides: dict[str, Any]) -> Any:
+    """The TaskConfig ``spec`` flies ``cond`` in: its own task, the run's ``overrides`` on top."""
+    task = controller_task(json.loads(spec.task_overrides), overrides)
+    return flight_config(task, cond.team_size, cond.obstacles, cond.speed)
+
+
 def _run_job(job: _Job) -> list[EpisodeRecord]:
     from psto_mj.policies import make_controller
     from psto_mj.policies.rollout import run_episode
@@ -107,9 +113,7 @@ def _run_job(job: _Job) -> list[EpisodeRecord]:
     cond, spec = job.condition, job.controller
 
     def build() -> Any:
-        overrides = controller_task(json.loads(spec.task_overrides), json.loads(job.overrides))
-        cfg = flight_config(overrides, cond.team_size, cond.obstacles, cond.speed)
-        return make_env(config=cfg, seed=0)
+        return make_env(config=cell_config(spec, cond, json.loads(job.overrides)), seed=0)
 
     env = _ENVS.get((cond, job.overrides, spec.task_overrides), build)
     if spec.source not in _CONTROLLERS:
