@@ -41,10 +41,10 @@ PROVENANCE = ("iteration", "stage", "samples", "wall_time", "task", "teacher", "
 policy a student learned from (``training.checkpoints.teacher_provenance``), ``demonstrator`` the
 warm start's (:func:`demonstrator_provenance`)."""
 FULL_SPEED_KEY = "full_speed"
+"""A policy file's flight setting: every command flown at the speed limit (:class:`LearnedPolicy`)."""
 SYMMETRIC_KEY = "symmetric"
 """Metadata entry of an ONNX export whose graph averages the actor with its left-right reflection
 (``export_onnx(..., symmetric=True)``: what ``PATH+sym`` flies, in one session call)."""
-"""A policy file's flight setting: every command flown at the speed limit (:class:`LearnedPolicy`)."""
 RUNTIMES = ("torch", "onnx")
 SHIPPED_POLICIES = {
     "psto": SHIPPED_POLICY,

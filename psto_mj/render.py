@@ -7,7 +7,7 @@ arena from above), ``chase`` (follows pursuer 0 and looks at the evader), ``both
 side). Overlays drawn into the scene: the capture-radius ring around the evader, every drone's
 trajectory trace, and the evader prediction pursuer 0 uses. The machinery is
 :mod:`psto_mj.viz.video`; ``--out`` ending in ``.png``, ``.svg`` or ``.pdf`` writes the whole
-episode as one top-down figure instead (:mod:`psto_mj.viz.trajectory`; no OpenGL needed).
+episode as one top-down figure instead (:mod:`psto_mj.viz.trajectory`, drawn with matplotlib).
 """
 
 from __future__ import annotations
