@@ -144,6 +144,12 @@ SYM_STUDENT_TABLE_II = (
     "psto+sym=results/table2_psto_sym/results.csv",
     "psto+sym seed 2=results/table2_psto_sym_seed2/results.csv",
 )
+SYM_STUDENT_2V1 = (
+    "student_sym=results/student_sym_2v1/results.csv",
+    "student_sym seed 2=results/student_sym_2v1_seed2/results.csv",
+    "psto+sym=results/psto_sym_2v1/results.csv",
+    "psto+sym seed 2=results/psto_sym_2v1_seed2/results.csv",
+)
 LOOKAHEAD_TABLE_II = (
     "lookahead=results/table2_lookahead/results.csv",
     "tuned pincer=results/table2_pincer_tuned/results.csv",
@@ -251,6 +257,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         (SYM_TABLE_II, 9),
         (SYM_2V1, 20),
         (SYM_STUDENT_TABLE_II, 9),
+        (SYM_STUDENT_2V1, 20),
         (LOOKAHEAD_2V1, 20),
         (FULL_SPEED_2V1, 20),
         (FULL_SPEED_TABLE_II, 9),
@@ -281,6 +288,7 @@ def test_readme_cause_study_is_the_committed_attribution():
         "sym-table-ii",
         "sym-2v1",
         "sym-student-table-ii",
+        "sym-student-2v1",
         "lookahead-2v1",
         "full-speed-2v1",
         "full-speed-table-ii",
