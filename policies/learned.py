@@ -45,6 +45,8 @@ FULL_SPEED_KEY = "full_speed"
 SYMMETRIC_KEY = "symmetric"
 """Metadata entry of an ONNX export whose graph averages the actor with its left-right reflection
 (``export_onnx(..., symmetric=True)``: what ``PATH+sym`` flies, in one session call)."""
+REFLECTABLE_GROUPS = ("psto", "proprio")
+"""The observation groups whose reflection is known; an actor reading others cannot be reflected."""
 RUNTIMES = ("torch", "onnx")
 SHIPPED_POLICIES = {
     "psto": SHIPPED_POLICY,
@@ -416,11 +418,7 @@ class LearnedPolicy(Controller):
 
         graph = self.actor.as_onnx().eval()
         if symmetric:
-            if sorted(self.obs_groups) != ["proprio", "psto"]:
-                raise ValueError(
-                    f"a {self.kind} policy reads {', '.join(self.obs_groups)}; only a PSTO policy "
-                    "(psto and proprio alone) has a reflection to average with"
-                )
+            self.check_reflectable()
             graph = _ReflectionAverage(graph, self.psto)
         wrapper = _WithDistribution(graph)
         buf = io.BytesIO()
@@ -458,6 +456,15 @@ class LearnedPolicy(Controller):
         """``psto`` (acts on the PSTO and proprioception), ``teacher`` (on ``global_state``), or a
         baseline of :data:`BASELINE_KINDS` (see :mod:`psto_mj.policies.baselines`)."""
         return actor_kind(self.actor_cfg)
+
+    def check_reflectable(self) -> None:
+        """Raise ValueError unless this actor reads the PSTO and proprioception alone, the groups
+        whose left-right reflection is known (``+sym``, ``export_onnx(..., symmetric=True)``)."""
+        if sorted(self.obs_groups) != sorted(REFLECTABLE_GROUPS):
+            raise ValueError(
+                f"a {self.kind} policy reads {', '.join(self.obs_groups)}; only a policy on "
+                f"{' and '.join(REFLECTABLE_GROUPS)} alone (psto, a PSTO student) can be reflected"
+            )
 
     @property
     def obs_groups(self) -> list[str]:

@@ -19,19 +19,12 @@ from psto_mj.tasks.config import TaskConfig
 
 __all__ = ["Reflected", "reflected"]
 
-REFLECTABLE_GROUPS = ("psto", "proprio")
-"""The observation groups whose reflection is known; an actor reading others cannot be reflected."""
-
 
 class Reflected(Controller):
     """``inner``, a policy on the PSTO and proprioception, averaged with its reflection."""
 
     def __init__(self, inner: LearnedPolicy) -> None:
-        if sorted(inner.obs_groups) != sorted(REFLECTABLE_GROUPS):
-            raise ValueError(
-                f"a {inner.kind} policy reads {', '.join(inner.obs_groups)}; only a policy on "
-                f"{' and '.join(REFLECTABLE_GROUPS)} alone (psto, a PSTO student) can be reflected"
-            )
+        inner.check_reflectable()
         self.inner = inner
         self.name = f"{inner.name}+sym"
         self.task_overrides = inner.task_overrides

@@ -157,5 +157,6 @@ def controller_config(parser: argparse.ArgumentParser, args: argparse.Namespace,
         fail(parser, str(err))
     try:
         return flight_config(flight_task(controller, user), args.pursuers, args.obstacles, args.evader_speed)
-    except ValueError as err:  # a field no flag names came from --override
-        fail(parser, flag_error(err, "TaskConfig", ENV_FLAGS, "--override" if user else None))
+    except ValueError as err:  # a field no flag names came from --override, if any was given
+        given = bool(getattr(args, "override", None))
+        fail(parser, flag_error(err, "TaskConfig", ENV_FLAGS, "--override" if given else None))

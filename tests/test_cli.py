@@ -47,3 +47,17 @@ def test_override_flags_go_on_top_of_the_tools_own_overrides():
     )
     config = controller_config(parser, args, make_controller("psto"), **{"link.enabled": False})
     assert config.link.enabled and config.evader.brake and config.guard.enabled
+
+
+def test_a_bad_value_a_tool_flag_set_is_not_blamed_on_override(tmp_path, capsys):
+    from psto_mj.sim2real.recorder import main as record
+
+    with pytest.raises(SystemExit) as err:
+        record(["--controller", "apf", "--steps", "0", "--out", str(tmp_path / "log")])
+    error = capsys.readouterr().err.splitlines()[-1]  # the usage line above it lists every flag
+    assert err.value.code == 2 and error.endswith(
+        "error: TaskConfig.episode_steps must be an integer in [1, 100000], got 0"
+    )
+    with pytest.raises(SystemExit):
+        record(["--controller", "apf", "--override", "episode_steps=0", "--out", str(tmp_path / "log")])
+    assert "--override: TaskConfig.episode_steps must be" in capsys.readouterr().err

@@ -117,7 +117,9 @@ def test_the_symmetric_export_refuses_what_has_no_reflection(tmp_path):
     from psto_mj.policies.learned import LearnedPolicy
     from psto_mj.policies.learned import main as export_main
 
-    with pytest.raises(ValueError, match=r"a teacher policy reads critic; only a PSTO policy"):
+    with pytest.raises(
+        ValueError, match=r"a teacher policy reads critic; only a policy on psto and proprio alone"
+    ):
         LearnedPolicy(shipped="teacher").export_onnx(tmp_path / "t.onnx", symmetric=True)
     with pytest.raises(SystemExit):
         export_main([str(LearnedPolicy().path), str(tmp_path / "p.pt"), "--sym"])
