@@ -24,6 +24,9 @@ SPEED_SUFFIXES = {FULL_SPEED_SUFFIX: True, MEAN_SPEED_SUFFIX: False}
 REFLECTED_SUFFIX = "+sym"
 """``NAME+sym`` / ``PATH+sym`` (after any speed suffix: ``PATH+full+sym``): a PSTO policy
 averaged with its left-right reflection (:class:`psto_mj.policies.reflected.Reflected`)."""
+ENSEMBLE_SEPARATOR = "&"
+"""``A&B`` (``'psto+sym&PATH+full+sym'``): PSTO policies averaged, each with its own suffixes
+(:class:`psto_mj.policies.ensemble.Averaged`)."""
 FULL_SPEED_NAME = "psto-full"
 """The shipped PSTO policy at the speed limit (``psto+full``; the shipped student flies so anyway)."""
 SOLO_TASK = {"num_pursuers": 1}
@@ -61,7 +64,7 @@ def controller_help() -> str:
         "apf@'{\"spacing_radius\": 5}'), or a .pt checkpoint / .onnx file; a learned one with "
         "+full (teacher+full, PATH+full) flies every command at the speed limit, with +mean (psto+mean) "
         "the actor's mean command as it is; a PSTO policy with +sym (psto+sym, PATH+full+sym) is "
-        "averaged with its left-right reflection"
+        "averaged with its left-right reflection; A&B (quoted) averages PSTO policies A and B"
     )
 
 
@@ -73,6 +76,14 @@ def make_controller(name: str | Path) -> Controller:
     A controller that needs a task of its own carries it as ``task_overrides`` (TaskConfig
     overrides): ``psto-1v1`` has :data:`SOLO_TASK`, one pursuer whatever the team size asked for.
     """
+    if ENSEMBLE_SEPARATOR in str(name):
+        from psto_mj.policies.ensemble import Averaged
+
+        parts = [p.strip() for p in str(name).split(ENSEMBLE_SEPARATOR)]
+        if not all(parts):
+            sep = ENSEMBLE_SEPARATOR
+            raise ValueError(f"{name}: an ensemble is A{sep}B[{sep}...], with no empty part")
+        return Averaged([make_controller(p) for p in parts])
     if str(name).lower().endswith(REFLECTED_SUFFIX):
         return _reflected(str(name)[: -len(REFLECTED_SUFFIX)])
     key = str(name)
@@ -155,6 +166,7 @@ def _reflected(key: str) -> Controller:
 
 __all__ = [
     "BASELINE_NAMES",
+    "ENSEMBLE_SEPARATOR",
     "Controller",
     "controller_help",
     "controller_names",

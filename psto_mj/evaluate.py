@@ -195,9 +195,8 @@ def _controller_specs(
 ) -> list[ControllerSpec]:
     """Build each controller once here, so that a bad name or file fails before any episode runs;
     ``protocol`` ``paper`` switches the heuristics' perception off (:data:`PROTOCOLS`)."""
-    from psto_mj.policies import controller_names, make_controller, split_speed_suffix
+    from psto_mj.policies import ENSEMBLE_SEPARATOR, controller_names, make_controller
     from psto_mj.policies.base import flight_task
-    from psto_mj.policies.heuristics import is_heuristic, split_spec
 
     names = [v.strip() for text in values for v in text.split(",")]
     if not names or not all(names):
@@ -209,20 +208,10 @@ def _controller_specs(
             ctrl = make_controller(name)
         except (ValueError, OSError, KeyError) as err:  # PolicyLoadError is a ValueError
             fail(parser, f"--controller {name}: {err}")
-        name, suffix = split_speed_suffix(name)  # NAME+full / NAME+mean: resolve NAME, keep the suffix
-        learned = not is_heuristic(name)
-        path = learned and name.lower() not in controller_names()
-        base, kind, params = split_spec(name)
-        if path:
-            label = Path(name).stem
-        elif not kind:
-            label = name.lower()
-        elif kind != "file":
-            label = f"{base}@{'params' if kind == 'json' else params}"
-        else:  # a tuning file: workers may run in another directory, or on another machine
-            params = str(Path(params).resolve())
-            label = f"{base}@{Path(params).stem}"
-        label += suffix
+        # An ensemble (A&B) is named and resolved member by member.
+        members = [_spec_names(part.strip()) for part in name.split(ENSEMBLE_SEPARATOR)]
+        label, source = (ENSEMBLE_SEPARATOR.join(m[i] for m in members) for i in (0, 1))
+        learned, base = members[0][2], members[0][3]
         while label in {s.label for s in specs}:
             label += "'"
         # A policy perceives through the PSTO grid it was trained with, whatever the default is.
@@ -231,12 +220,31 @@ def _controller_specs(
         own = flight_task(ctrl)
         if protocol == "paper" and not learned:
             own = {"perception": False, **ctrl.task_overrides}
-        source = (
-            str(Path(name).resolve()) if path else f"{base}@{params}" if kind else name.lower()
-        ) + suffix
         column = paper_column(base, learned, getattr(ctrl, "kind", None))
         specs.append(ControllerSpec(label, source, column, json.dumps(own)))
     return specs
+
+
+def _spec_names(name: str) -> tuple[str, str, bool, str]:
+    """(label, source, learned, base) of one controller spec: the label its rows carry, the spec
+    a worker builds it from (a file by its absolute path: workers may run in another directory,
+    or on another machine), whether it is learned, and its name without parameters or suffix."""
+    from psto_mj.policies import controller_names, split_speed_suffix
+    from psto_mj.policies.heuristics import is_heuristic, split_spec
+
+    name, suffix = split_speed_suffix(name)  # NAME+full / NAME+mean: resolve NAME, keep the suffix
+    learned = not is_heuristic(name)
+    base, kind, params = split_spec(name)
+    if learned and name.lower() not in controller_names():
+        label, source = Path(name).stem, str(Path(name).resolve())
+    elif not kind:
+        label = source = name.lower()
+    elif kind == "file":  # a tuning file
+        params = str(Path(params).resolve())
+        label, source = f"{base}@{Path(params).stem}", f"{base}@{params}"
+    else:
+        label, source = f"{base}@{'params' if kind == 'json' else params}", f"{base}@{params}"
+    return label + suffix, source + suffix, learned, base
 
 
 def _conditions(

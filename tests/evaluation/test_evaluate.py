@@ -178,6 +178,29 @@ def test_a_policy_path_at_full_speed_is_its_own_row(tmp_path: Path, tiny_policie
     assert [c["source"] for c in run["controllers"][1:]] == [f"{pt.resolve()}{x}" for x in ("+full", "+mean")]
 
 
+def test_an_ensemble_is_one_row_its_members_resolved(
+    tmp_path: Path, tiny_policies: tuple[Path, Path]
+) -> None:
+    _, pt = tiny_policies
+    args = [
+        "--controller",
+        f"{pt}&{pt}+mean,{pt}+mean",
+        "--speeds",
+        "1.0",
+        "--obstacles",
+        "0",
+        "--episodes",
+        "2",
+    ]
+    out = _run(tmp_path, "ensemble", *args, *SHORT, "--workers", "1")
+    rows = [r.split(",") for r in (out / "results.csv").read_text().splitlines()[1:]]
+    assert [r[0] for r in rows] == ["tiny&tiny+mean", "tiny+mean"]
+    # Its workers build it from absolute paths, and a policy averaged with itself flies as it does.
+    run = json.loads((out / "run.json").read_text())
+    assert run["controllers"][0]["source"] == f"{pt.resolve()}&{pt.resolve()}+mean"
+    assert rows[0][5:] == rows[1][5:]
+
+
 def _usage_error(capsys: pytest.CaptureFixture, argv: list[str]) -> str:
     with pytest.raises(SystemExit) as exc:
         main(argv)
@@ -193,6 +216,7 @@ def _usage_error(capsys: pytest.CaptureFixture, argv: list[str]) -> str:
         (["--controller", "nosuch"], "--controller nosuch: unknown controller 'nosuch'"),
         (["--controller", "apf+full"], "--controller apf+full: apf+full: +full applies to a learned policy"),
         (["--controller", "apf+mean"], "--controller apf+mean: apf+mean: +mean applies to a learned policy"),
+        (["--controller", "psto&apf"], "--controller psto&apf: apf: an ensemble averages PSTO policies"),
         (["--controller", "apf", "--speeds", ""], "--speeds: empty list"),
         (["--controller", "apf", "--speeds", "0.8,,1.0"], "--speeds: empty list or empty item"),
         (["--controller", "apf", "--speeds", "fast"], "--speeds: 'fast' is not a number"),

@@ -1,0 +1,84 @@
+"""PSTO policies averaged (``--controller 'psto+sym&PATH+full+sym'``).
+
+Each member reads the same observation and gives its actor's output before the speed limit; the
+ensemble flies their mean as the members fly their own outputs (at the speed limit for a
+full-speed policy). Averaging networks trained apart cancels part of what each learned by chance,
+as the reflection average (:mod:`psto_mj.policies.reflected`) does for one network; its main use
+is as a labeller, to distil the average back into one network (``--set bc_controller=...``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from psto_mj.policies import ENSEMBLE_SEPARATOR
+from psto_mj.policies.base import Controller
+from psto_mj.policies.learned import LearnedPolicy
+from psto_mj.policies.reflected import Reflected
+from psto_mj.tasks.config import TaskConfig
+
+__all__ = ["Averaged"]
+
+Member = LearnedPolicy | Reflected
+
+
+class Averaged(Controller):
+    """The mean of the PSTO policies ``members`` (each plain, ``+full`` or ``+sym``)."""
+
+    def __init__(self, members: Sequence[Controller]) -> None:
+        members = list(members)
+        if len(members) < 2:
+            raise ValueError(
+                f"an ensemble ({ENSEMBLE_SEPARATOR}) needs two or more policies, got {len(members)}"
+            )
+        first = members[0]
+        for m in members:
+            if not isinstance(m, Member) or "psto" not in m.obs_groups:
+                raise ValueError(
+                    f"{m.name}: an ensemble averages PSTO policies (psto, a .pt / .onnx file of one, "
+                    "with +full or +sym), not this controller"
+                )
+            # The members read one observation and fly one way: they must agree on both.
+            for what, mine, theirs in (
+                ("PSTO grid", m.psto, first.psto),
+                ("task overrides", m.task_overrides, first.task_overrides),
+                ("speed (+full / +mean)", _full_speed(m), _full_speed(first)),
+            ):
+                if mine != theirs:
+                    raise ValueError(
+                        f"{m.name} and {first.name} differ in their {what} ({mine} against {theirs}); "
+                        "an ensemble's policies must fly in one task, one way"
+                    )
+        self.members = members
+        self.name = ENSEMBLE_SEPARATOR.join(m.name for m in members)
+        self.task_overrides = first.task_overrides
+
+    # What the evaluation and a log replay read of a policy, as the first member has it.
+    psto = property(lambda self: self.members[0].psto)
+    kind = property(lambda self: self.members[0].kind)
+    obs_groups = property(lambda self: self.members[0].obs_groups)
+    meta = property(lambda self: self.members[0].meta)
+    max_speed = property(lambda self: self.members[0].max_speed)
+    flown = property(lambda self: self.members[0].flown)
+
+    def reset(self, config: TaskConfig) -> None:
+        super().reset(config)
+        for m in self.members:
+            m.reset(config)
+
+    def act_arrays(self, psto: np.ndarray, proprio: np.ndarray, **_: object) -> np.ndarray:
+        """The members' outputs (N, 2) before the speed limit, averaged."""
+        return np.mean([m.act_arrays(psto, proprio) for m in self.members], axis=0)
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return _policy(self.members[0]).command(self.act_arrays(obs["psto"], obs["proprio"]))
+
+
+def _policy(member: Member) -> LearnedPolicy:
+    return member.inner if isinstance(member, Reflected) else member
+
+
+def _full_speed(member: Member) -> bool:
+    return _policy(member).full_speed
