@@ -1,4 +1,4 @@
-"""Shared episode helper for the controller tests."""
+"""Shared helpers for the controller tests: an episode's closest approach, a PSTO observation."""
 
 from __future__ import annotations
 
@@ -35,3 +35,20 @@ def _closest_approach(
 @pytest.fixture
 def closest_approach() -> Callable[..., tuple[float, float, str]]:
     return _closest_approach
+
+
+def _psto_observation(seed: int, n: int = 3) -> dict[str, np.ndarray]:
+    """A PSTO policy's observation for ``n`` pursuers: sparse LiDAR depths, an evader's peak in
+    each intent row, random proprioception with a unit quaternion."""
+    rng = np.random.default_rng(seed)
+    psto = np.zeros((n, 2, 6, 120), np.float32)
+    psto[:, 0] = rng.uniform(0, 10, (n, 6, 120)) * (rng.random((n, 6, 120)) < 0.2)
+    psto[:, 1, 1, rng.integers(0, 120, n)] = 1.5
+    proprio = rng.normal(size=(n, 12)).astype(np.float32)
+    proprio[:, :4] /= np.linalg.norm(proprio[:, :4], axis=1, keepdims=True)
+    return {"psto": psto, "proprio": proprio}
+
+
+@pytest.fixture
+def psto_observation() -> Callable[..., dict[str, np.ndarray]]:
+    return _psto_observation

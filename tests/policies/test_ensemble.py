@@ -12,22 +12,12 @@ from psto_mj.policies.rollout import run_episode
 from psto_mj.tasks import make_env
 
 
-def _observation(seed: int, n: int = 3) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    psto = np.zeros((n, 2, 6, 120), np.float32)
-    psto[:, 0] = rng.uniform(0, 10, (n, 6, 120)) * (rng.random((n, 6, 120)) < 0.2)
-    psto[:, 1, 2, rng.integers(0, 120, n)] = 1.5  # an evader's peak
-    proprio = rng.normal(size=(n, 12)).astype(np.float32)
-    proprio[:, :4] /= np.linalg.norm(proprio[:, :4], axis=1, keepdims=True)
-    return {"psto": psto, "proprio": proprio}
-
-
-def test_the_command_is_the_members_mean_flown_at_the_speed_limit():
+def test_the_command_is_the_members_mean_flown_at_the_speed_limit(psto_observation):
     both = make_controller("psto&psto+sym")
     plain, sym = both.members
     env = make_env(3, 3, 2.0, seed=0)
     both.reset(env.task.config)
-    obs = _observation(1)
+    obs = psto_observation(1)
     mean = 0.5 * (plain.act_arrays(obs["psto"], obs["proprio"]) + sym.act_arrays(obs["psto"], obs["proprio"]))
     np.testing.assert_allclose(both.act_arrays(obs["psto"], obs["proprio"]), mean, atol=1e-7)
     limit = env.task.config.pursuer_max_speed

@@ -18,20 +18,10 @@ def sym() -> Reflected:
     return make_controller("psto+sym")
 
 
-def _observation(seed: int, n: int = 3) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    psto = np.zeros((n, 2, 6, 120), np.float32)
-    psto[:, 0] = rng.uniform(0, 10, (n, 6, 120)) * (rng.random((n, 6, 120)) < 0.2)
-    psto[:, 1, 1, rng.integers(0, 120, n)] = 1.5  # an evader's peak
-    proprio = rng.normal(size=(n, 12)).astype(np.float32)
-    proprio[:, :4] /= np.linalg.norm(proprio[:, :4], axis=1, keepdims=True)
-    return {"psto": psto, "proprio": proprio}
-
-
-def test_it_flies_the_reflection_of_its_commands_in_the_reflected_world(sym):
+def test_it_flies_the_reflection_of_its_commands_in_the_reflected_world(sym, psto_observation):
     env = make_env(2, 3, 2.0, seed=0)
     sym.reset(env.task.config)
-    obs = _observation(1)
+    obs = psto_observation(1)
     mirrored = {"psto": reflect_psto(obs["psto"], sym.psto), "proprio": reflect_proprio(obs["proprio"])}
     here, there = sym.act(obs), sym.act(mirrored)
     np.testing.assert_allclose(there, reflect_commands(here), atol=1e-6)
@@ -46,8 +36,8 @@ def test_it_flies_the_reflection_of_its_commands_in_the_reflected_world(sym):
     np.testing.assert_allclose(here, sym.inner.flown(mean, env.task.config.pursuer_max_speed), atol=1e-6)
 
 
-def test_a_symmetric_observation_gives_a_command_straight_ahead_or_back(sym):
-    obs = _observation(2)
+def test_a_symmetric_observation_gives_a_command_straight_ahead_or_back(sym, psto_observation):
+    obs = psto_observation(2)
     obs["psto"] = 0.5 * (obs["psto"] + reflect_psto(obs["psto"], sym.psto))
     obs["proprio"][:, [1, 3, 5, 7, 9, 11]] = 0.0
     assert np.abs(sym.act_arrays(obs["psto"], obs["proprio"])[:, 1]).max() < 1e-6
@@ -86,11 +76,11 @@ def sym_onnx(tmp_path_factory, sym):
     return path, LearnedPolicy(path)
 
 
-def test_the_symmetric_onnx_export_is_the_average_in_one_graph(sym, sym_onnx):
+def test_the_symmetric_onnx_export_is_the_average_in_one_graph(sym, sym_onnx, psto_observation):
     from psto_mj.policies.learned import LearnedPolicy
 
     path, graph = sym_onnx
-    obs = _observation(3, n=4)
+    obs = psto_observation(3, n=4)
     here = graph.act_arrays(obs["psto"], obs["proprio"])
     np.testing.assert_allclose(here, sym.act_arrays(obs["psto"], obs["proprio"]), atol=1e-5)
     # Its Beta parameters are the plain observation's, as the plain export's are.
