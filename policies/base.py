@@ -45,6 +45,24 @@ class Controller:
         raise NotImplementedError
 
 
+class PolicyWrapper(Controller):
+    """A controller built on a learned policy, :attr:`lead`, that perceives and flies as it does:
+    what the evaluation and a log replay read of a policy (its PSTO grid, kind, observation groups,
+    metadata, speed limit) and how an actor's output becomes a command (``full_speed``,
+    ``command``, ``flown``) are the lead's."""
+
+    lead: Any
+
+    psto = property(lambda self: self.lead.psto)
+    kind = property(lambda self: self.lead.kind)
+    obs_groups = property(lambda self: self.lead.obs_groups)
+    meta = property(lambda self: self.lead.meta)
+    max_speed = property(lambda self: self.lead.max_speed)
+    full_speed = property(lambda self: self.lead.full_speed)
+    command = property(lambda self: self.lead.command)
+    flown = property(lambda self: self.lead.flown)
+
+
 def controller_task(own: dict[str, Any], user: dict[str, Any]) -> dict[str, Any]:
     """The TaskConfig overrides of a controller's worlds: its ``own`` (its task_overrides), then
     the ``user``'s on top, so ``--override guard.time_constant=0.5`` changes the guard a policy

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from psto_mj.policies import ENSEMBLE_SEPARATOR
-from psto_mj.policies.base import Controller
+from psto_mj.policies.base import Controller, PolicyWrapper
 from psto_mj.policies.learned import LearnedPolicy
 from psto_mj.policies.reflected import Reflected
 from psto_mj.tasks.config import TaskConfig
@@ -24,7 +24,7 @@ __all__ = ["Averaged"]
 Member = LearnedPolicy | Reflected
 
 
-class Averaged(Controller):
+class Averaged(PolicyWrapper):
     """The mean of the PSTO policies ``members`` (each plain, ``+full`` or ``+sym``)."""
 
     def __init__(self, members: Sequence[Controller]) -> None:
@@ -44,7 +44,7 @@ class Averaged(Controller):
             for what, mine, theirs in (
                 ("PSTO grid", m.psto, first.psto),
                 ("task overrides", m.task_overrides, first.task_overrides),
-                ("speed (+full / +mean)", _full_speed(m), _full_speed(first)),
+                ("speed (+full / +mean)", m.full_speed, first.full_speed),
             ):
                 if mine != theirs:
                     raise ValueError(
@@ -55,13 +55,7 @@ class Averaged(Controller):
         self.name = ENSEMBLE_SEPARATOR.join(m.name for m in members)
         self.task_overrides = first.task_overrides
 
-    # What the evaluation and a log replay read of a policy, as the first member has it.
-    psto = property(lambda self: self.members[0].psto)
-    kind = property(lambda self: self.members[0].kind)
-    obs_groups = property(lambda self: self.members[0].obs_groups)
-    meta = property(lambda self: self.members[0].meta)
-    max_speed = property(lambda self: self.members[0].max_speed)
-    flown = property(lambda self: self.members[0].flown)
+    lead = property(lambda self: self.members[0])
 
     def reset(self, config: TaskConfig) -> None:
         super().reset(config)
@@ -73,12 +67,4 @@ class Averaged(Controller):
         return np.mean([m.act_arrays(psto, proprio) for m in self.members], axis=0)
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return _policy(self.members[0]).command(self.act_arrays(obs["psto"], obs["proprio"]))
-
-
-def _policy(member: Member) -> LearnedPolicy:
-    return member.inner if isinstance(member, Reflected) else member
-
-
-def _full_speed(member: Member) -> bool:
-    return _policy(member).full_speed
+        return self.command(self.act_arrays(obs["psto"], obs["proprio"]))

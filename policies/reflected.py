@@ -13,14 +13,14 @@ from __future__ import annotations
 import numpy as np
 
 from psto_mj.perception.reflection import reflect_commands, reflect_proprio, reflect_psto
-from psto_mj.policies.base import Controller
+from psto_mj.policies.base import Controller, PolicyWrapper
 from psto_mj.policies.learned import SYMMETRIC_KEY, LearnedPolicy
 from psto_mj.tasks.config import TaskConfig
 
 __all__ = ["Reflected", "reflected"]
 
 
-class Reflected(Controller):
+class Reflected(PolicyWrapper):
     """``inner``, a policy on the PSTO and proprioception, averaged with its reflection."""
 
     def __init__(self, inner: LearnedPolicy) -> None:
@@ -29,13 +29,7 @@ class Reflected(Controller):
         self.name = f"{inner.name}+sym"
         self.task_overrides = inner.task_overrides
 
-    # What the evaluation (the PSTO grid) and a log replay read of a policy, as the inner one has it.
-    psto = property(lambda self: self.inner.psto)
-    kind = property(lambda self: self.inner.kind)
-    obs_groups = property(lambda self: self.inner.obs_groups)
-    meta = property(lambda self: self.inner.meta)
-    max_speed = property(lambda self: self.inner.max_speed)
-    flown = property(lambda self: self.inner.flown)
+    lead = property(lambda self: self.inner)
 
     def reset(self, config: TaskConfig) -> None:
         super().reset(config)
@@ -55,7 +49,7 @@ class Reflected(Controller):
         return 0.5 * (both[:n] + reflect_commands(both[n:]))
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return self.inner.command(self.act_arrays(obs["psto"], obs["proprio"]))  # as the plain policy
+        return self.command(self.act_arrays(obs["psto"], obs["proprio"]))  # as the plain policy
 
 
 def reflected(policy: LearnedPolicy) -> Controller:
