@@ -5,9 +5,10 @@
 Uses the shipped policy when present (else an untrained actor of the same architecture; the
 cost does not depend on the weights). The paper reports 1.26 ms on an i7-1360P; the target
 here is <= 0.5 ms. Also times the whole onboard step for one pursuer: PSTO encoding of a
-20,000-point cloud plus inference, and ``psto+sym``: the policy and its reflection in one batch
-of two rows, averaged (``policies.reflected.Reflected``), and the same average exported as one
-ONNX graph (``export_onnx(..., symmetric=True)``).
+20,000-point cloud plus inference, and the reflection average the shipped ``psto`` flies
+(``LearnedPolicy.symmetric``): the network and its reflection in one batch of two rows, averaged,
+and the same average exported as one ONNX graph (``export_onnx(..., symmetric=True)``, the
+shipped ``.onnx``). The plain rows time the network alone (``psto+plain``).
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ import torch
 
 from psto_mj.perception.psto import encode
 from psto_mj.policies.learned import LearnedPolicy, shipped_policy_path
-from psto_mj.policies.reflected import Reflected
 
 
 def median_ms(fn, repeats: int) -> tuple[float, float]:
@@ -51,20 +51,21 @@ def main() -> None:
     path = args.policy or (shipped_policy_path() if shipped_policy_path().is_file() else None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        policy = LearnedPolicy(path) if path else LearnedPolicy.untrained(0)
+        policy = LearnedPolicy(path, symmetric=False) if path else LearnedPolicy.untrained(0)
         onnx_path = policy.export_onnx("/tmp/psto_bench_policy.onnx")
         sym_graph = LearnedPolicy(policy.export_onnx("/tmp/psto_bench_policy_sym.onnx", symmetric=True))
-    onnx = LearnedPolicy(onnx_path)
-    sym_torch, sym_onnx = Reflected(policy), Reflected(onnx)
+        sym_torch = LearnedPolicy(path, symmetric=True) if path else LearnedPolicy.untrained(0)
+    sym_torch.symmetric = True
+    onnx, sym_onnx = LearnedPolicy(onnx_path), LearnedPolicy(onnx_path, symmetric=True)
     rng = np.random.default_rng(0)
     psto = rng.uniform(0, 10, (1, 2, 6, 120)).astype(np.float32)
     proprio = rng.normal(size=(1, 12)).astype(np.float32)
     cloud = rng.normal(size=(20_000, 3)).astype(np.float32) * 5
     rows = [
-        ("torch", median_ms(lambda: policy.act_arrays(psto, proprio), args.repeats)),
+        ("torch (psto+plain)", median_ms(lambda: policy.act_arrays(psto, proprio), args.repeats)),
         ("ONNX Runtime", median_ms(lambda: onnx.act_arrays(psto, proprio), args.repeats)),
         (
-            "torch, + reflection (psto+sym)",
+            "torch, + reflection (psto)",
             median_ms(lambda: sym_torch.act_arrays(psto, proprio), args.repeats),
         ),
         (

@@ -23,7 +23,12 @@ whatever its policy file says (the shipped student's says full speed)."""
 SPEED_SUFFIXES = {FULL_SPEED_SUFFIX: True, MEAN_SPEED_SUFFIX: False}
 REFLECTED_SUFFIX = "+sym"
 """``NAME+sym`` / ``PATH+sym`` (after any speed suffix: ``PATH+full+sym``): a PSTO policy
-averaged with its left-right reflection (:class:`psto_mj.policies.reflected.Reflected`)."""
+averaged with its left-right reflection (:attr:`LearnedPolicy.symmetric
+<psto_mj.policies.learned.LearnedPolicy.symmetric>`)."""
+PLAIN_SUFFIX = "+plain"
+"""``NAME+plain`` / ``PATH+plain``: a PSTO policy's network alone, whatever its policy file says
+(the shipped student's says symmetric: ``psto+plain`` is its network without the reflection)."""
+REFLECTION_SUFFIXES = {REFLECTED_SUFFIX: True, PLAIN_SUFFIX: False}
 ENSEMBLE_SEPARATOR = "&"
 """``A&B`` (``'psto+sym&PATH+full+sym'``): PSTO policies averaged, each with its own suffixes
 (:class:`psto_mj.policies.ensemble.Averaged`)."""
@@ -37,10 +42,10 @@ Separated-Input and OPEN (:mod:`psto_mj.policies.baselines`)."""
 
 
 def split_speed_suffix(key: str) -> tuple[str, str]:
-    """``("PATH", "+full")`` for ``PATH+full`` (likewise ``+mean``, ``+sym`` and ``+full+sym``),
-    ``(key, "")`` without a suffix."""
+    """``("PATH", "+full")`` for ``PATH+full`` (likewise ``+mean``, ``+sym``, ``+plain`` and
+    ``+full+sym``), ``(key, "")`` without a suffix."""
     base, suffix = key, ""
-    while tail := next((x for x in (*SPEED_SUFFIXES, REFLECTED_SUFFIX) if base.lower().endswith(x)), ""):
+    while tail := next((x for x in (*SPEED_SUFFIXES, *REFLECTION_SUFFIXES) if base.lower().endswith(x)), ""):
         base, suffix = base[: len(base) - len(tail)], base[len(base) - len(tail) :] + suffix
     return base, suffix.lower()
 
@@ -63,8 +68,9 @@ def controller_help() -> str:
         "parameters (apf@tuned: tuned at 0.8 m/s; apf@FILE.json; "
         "apf@'{\"spacing_radius\": 5}'), or a .pt checkpoint / .onnx file; a learned one with "
         "+full (teacher+full, PATH+full) flies every command at the speed limit, with +mean (psto+mean) "
-        "the actor's mean command as it is; a PSTO policy with +sym (psto+sym, PATH+full+sym) is "
-        "averaged with its left-right reflection; A&B (quoted) averages PSTO policies A and B"
+        "the actor's mean command as it is; a PSTO policy with +sym (PATH+full+sym) is "
+        "averaged with its left-right reflection, as the shipped psto is, and with +plain "
+        "(psto+plain) is its network alone; A&B (quoted) averages PSTO policies A and B"
     )
 
 
@@ -84,15 +90,15 @@ def make_controller(name: str | Path) -> Controller:
             sep = ENSEMBLE_SEPARATOR
             raise ValueError(f"{name}: an ensemble is A{sep}B[{sep}...], with no empty part")
         return Averaged([make_controller(p) for p in parts])
-    if str(name).lower().endswith(REFLECTED_SUFFIX):
-        return _reflected(str(name)[: -len(REFLECTED_SUFFIX)])
     key = str(name)
     # One suffix at a time, the last first: PATH+full+sym reflects PATH+full.
+    if suffix := next((x for x in REFLECTION_SUFFIXES if key.lower().endswith(x)), ""):
+        return _reflection(key[: -len(suffix)], suffix)
     if suffix := next((x for x in SPEED_SUFFIXES if key.lower().endswith(x)), ""):
         base = key[: -len(suffix)]
-        if base.lower().endswith(REFLECTED_SUFFIX):
-            inner = base[: -len(REFLECTED_SUFFIX)]
-            raise ValueError(f"{key}: put {REFLECTED_SUFFIX} last ({inner}{suffix}{REFLECTED_SUFFIX})")
+        if last := next((x for x in REFLECTION_SUFFIXES if base.lower().endswith(x)), ""):
+            inner = base[: -len(last)]
+            raise ValueError(f"{key}: put {last} last ({inner}{suffix}{last})")
         return _at_speed(base, suffix, SPEED_SUFFIXES[suffix])
     if is_heuristic(key):
         return make_heuristic(key)
@@ -150,18 +156,20 @@ def _at_speed(key: str, suffix: str, full: bool) -> Controller:
     return policy
 
 
-def _reflected(key: str) -> Controller:
-    """The PSTO policy ``key`` averaged with its left-right reflection."""
+def _reflection(key: str, suffix: str) -> Controller:
+    """The PSTO policy ``key`` averaged with its left-right reflection (``+sym``) or alone
+    (``+plain``)."""
     from psto_mj.policies.learned import LearnedPolicy
-    from psto_mj.policies.reflected import reflected
 
     policy = make_controller(key)
     if not isinstance(policy, LearnedPolicy):
         raise ValueError(
-            f"{key}{REFLECTED_SUFFIX}: {REFLECTED_SUFFIX} applies to a PSTO policy (psto or a .pt / "
-            f".onnx file of one), not to {key!r}"
+            f"{key}{suffix}: {suffix} applies to a PSTO policy (psto or a .pt / .onnx file of one), "
+            f"not to {key!r}"
         )
-    return reflected(policy)
+    policy.symmetric = REFLECTION_SUFFIXES[suffix]
+    policy.name += suffix
+    return policy
 
 
 __all__ = [

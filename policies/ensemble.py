@@ -3,7 +3,8 @@
 Each member reads the same observation and gives its actor's output before the speed limit; the
 ensemble flies their mean as the members fly their own outputs (at the speed limit for a
 full-speed policy). Averaging networks trained apart cancels part of what each learned by chance,
-as the reflection average (:mod:`psto_mj.policies.reflected`) does for one network; its main use
+as the reflection average (``+sym``, :attr:`LearnedPolicy.symmetric
+<psto_mj.policies.learned.LearnedPolicy.symmetric>`) does for one network; its main use
 is as a labeller, to distil the average back into one network (``--set bc_controller=...``).
 """
 
@@ -16,16 +17,13 @@ import numpy as np
 from psto_mj.policies import ENSEMBLE_SEPARATOR
 from psto_mj.policies.base import Controller, PolicyWrapper
 from psto_mj.policies.learned import LearnedPolicy
-from psto_mj.policies.reflected import Reflected
 from psto_mj.tasks.config import TaskConfig
 
 __all__ = ["Averaged"]
 
-Member = LearnedPolicy | Reflected
-
 
 class Averaged(PolicyWrapper):
-    """The mean of the PSTO policies ``members`` (each plain, ``+full`` or ``+sym``)."""
+    """The mean of the PSTO policies ``members`` (each with its own ``+full`` / ``+sym``)."""
 
     def __init__(self, members: Sequence[Controller]) -> None:
         members = list(members)
@@ -35,7 +33,7 @@ class Averaged(PolicyWrapper):
             )
         first = members[0]
         for m in members:
-            if not isinstance(m, Member) or "psto" not in m.obs_groups:
+            if not isinstance(m, LearnedPolicy) or "psto" not in m.obs_groups:
                 raise ValueError(
                     f"{m.name}: an ensemble averages PSTO policies (psto, a .pt / .onnx file of one, "
                     "with +full or +sym), not this controller"

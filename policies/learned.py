@@ -28,7 +28,13 @@ from tensordict import TensorDict
 
 from psto_mj.control.controllers import at_speed_limit, clip_speed
 from psto_mj.perception.psto import PSTOConfig
-from psto_mj.perception.reflection import PROPRIO_SIGNS, mirror_columns
+from psto_mj.perception.reflection import (
+    PROPRIO_SIGNS,
+    mirror_columns,
+    reflect_commands,
+    reflect_proprio,
+    reflect_psto,
+)
 from psto_mj.policies.actor import actor_obs_example
 from psto_mj.policies.base import GROUP_KEYS, Controller
 from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError, library_mismatch
@@ -43,8 +49,9 @@ warm start's (:func:`demonstrator_provenance`)."""
 FULL_SPEED_KEY = "full_speed"
 """A policy file's flight setting: every command flown at the speed limit (:class:`LearnedPolicy`)."""
 SYMMETRIC_KEY = "symmetric"
-"""Metadata entry of an ONNX export whose graph averages the actor with its left-right reflection
-(``export_onnx(..., symmetric=True)``: what ``PATH+sym`` flies, in one session call)."""
+"""A policy file's second flight setting: the actor averaged with its left-right reflection
+(:attr:`LearnedPolicy.symmetric`; the shipped student's is set). In an ONNX export's metadata it
+says the graph does the averaging itself (``export_onnx(..., symmetric=True)``)."""
 REFLECTABLE_GROUPS = ("psto", "proprio")
 """The observation groups whose reflection is known; an actor reading others cannot be reflected."""
 RUNTIMES = ("torch", "onnx")
@@ -296,6 +303,13 @@ class LearnedPolicy(Controller):
             their direction (the mean of unit vectors is shorter than one). ``None``: as the
             policy file says (its ``full_speed`` entry, which :meth:`save` and
             :meth:`export_onnx` write; the shipped student's is set).
+        symmetric: a PSTO actor averaged with its left-right reflection (world y -> -y, which
+            maps each episode to another just as likely; :mod:`psto_mj.perception.reflection`):
+            every observation is fed to the actor as it is and reflected, in one batch, and the
+            reflected output, reflected back, is averaged with the plain one. The policy is then
+            exactly left-right symmetric, which the plain network is only as far as training
+            made it. ``None``: as the policy file says (its ``symmetric`` entry; the shipped
+            student's is set).
     """
 
     name = "psto"
@@ -306,6 +320,7 @@ class LearnedPolicy(Controller):
         shipped: str = "psto",
         runtime: str = "torch",
         full_speed: bool | None = None,
+        symmetric: bool | None = None,
     ) -> None:
         if runtime not in RUNTIMES:
             raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
@@ -320,6 +335,7 @@ class LearnedPolicy(Controller):
                 f"policy file {self.path} does not exist" + (hint if path is None else "")
             )
         self._session = None
+        self._symmetric = self._graph_symmetric = False
         self.last_distribution: np.ndarray | None = None
         if self.path.suffix.lower() == ".onnx":
             self.actor = None
@@ -327,6 +343,7 @@ class LearnedPolicy(Controller):
         else:
             self._load_checkpoint()
         self.full_speed = bool(self.meta.get(FULL_SPEED_KEY, False)) if full_speed is None else full_speed
+        self.symmetric = bool(self.meta.get(SYMMETRIC_KEY, False)) if symmetric is None else symmetric
         if self.actor is not None and runtime == "onnx":
             self._attach_onnx_runtime()
 
@@ -346,7 +363,7 @@ class LearnedPolicy(Controller):
         )
         self = cls.__new__(cls)
         self.path, self._session, self.last_distribution = None, None, None
-        self.full_speed = False
+        self.full_speed = self._symmetric = self._graph_symmetric = False
         self.psto = psto or PSTOConfig()
         self.max_speed = max_speed
         self.actor_cfg = actor_cfg or DEFAULT_ACTOR_CFG
@@ -361,7 +378,7 @@ class LearnedPolicy(Controller):
         self.psto = PSTOConfig(**data["psto"])
         self.max_speed = float(data["max_speed"])
         self.actor_cfg = data["actor_cfg"]
-        self.meta = {k: data[k] for k in (*PROVENANCE, FULL_SPEED_KEY) if k in data}
+        self.meta = {k: data[k] for k in (*PROVENANCE, FULL_SPEED_KEY, SYMMETRIC_KEY) if k in data}
         if "demonstrator" not in self.meta and (demo := demonstrator_provenance(data.get("train_config"))):
             self.meta["demonstrator"] = demo
         self.task_overrides = flight_overrides(data.get("task"))
@@ -391,10 +408,12 @@ class LearnedPolicy(Controller):
         self.meta = info
         self.task_overrides = flight_overrides(info)
         self._session = _session(model)
+        self._graph_symmetric = bool(info.get(SYMMETRIC_KEY))
 
     def _attach_onnx_runtime(self) -> None:
-        """Act through ONNX Runtime: the sibling ``.onnx`` exported from this checkpoint, else an
-        export in memory (the torch actor stays, for saving and exporting)."""
+        """Act through ONNX Runtime: the sibling ``.onnx`` exported from this checkpoint with this
+        policy's reflection setting, else an export in memory (the torch actor stays, for saving
+        and exporting)."""
         import onnx
 
         sibling = self.path.with_suffix(".onnx")
@@ -402,11 +421,33 @@ class LearnedPolicy(Controller):
             with contextlib.suppress(Exception):  # unreadable or foreign: export instead
                 model = onnx.load(str(sibling))
                 info = _onnx_info(model) or {}
-                # A symmetric export flies another policy (the reflection average): not this one.
-                if info.get("source_sha256") == _sha256(self.path) and not info.get(SYMMETRIC_KEY):
-                    self._session = _session(model)
+                if (
+                    info.get("source_sha256") == _sha256(self.path)
+                    and bool(info.get(SYMMETRIC_KEY)) == self._symmetric
+                ):
+                    self._session, self._graph_symmetric = _session(model), self._symmetric
                     return
-        self._session = _session(self._onnx_model())
+        self._session = _session(self._onnx_model(self._symmetric))
+        self._graph_symmetric = self._symmetric
+
+    @property
+    def symmetric(self) -> bool:
+        """Whether the actor is averaged with its left-right reflection (see the class docs)."""
+        return self._symmetric
+
+    @symmetric.setter
+    def symmetric(self, value: bool) -> None:
+        value = bool(value)
+        if value:
+            self.check_reflectable()
+        elif self._graph_symmetric:  # the ONNX graph averages: the plain actor needs another one
+            if self.actor is None:
+                raise ValueError(
+                    f"{self.path} is a symmetric ONNX export (its graph averages the actor with its "
+                    "reflection); fly the checkpoint it came from, or export it without --sym"
+                )
+            self._session, self._graph_symmetric = _session(self._onnx_model()), False
+        self._symmetric = value
 
     def _onnx_model(self, symmetric: bool = False) -> Any:
         """This actor as an ONNX model (inputs ``obs`` [, ``psto``], outputs ``actions`` and, for a
@@ -496,6 +537,22 @@ class LearnedPolicy(Controller):
                 want = ", ".join(map(str, (n if arrays else "N", *widths[group])))
                 raise ValueError(f"a {self.kind} policy expects {name} ({want}), got {x.shape}")
             arrays[group] = x
+        if not self._symmetric or self._graph_symmetric:
+            return self._forward(arrays)
+        # The reflection average: each row and its reflection in one batch of 2N rows.
+        n = len(arrays["psto"])
+        both = self._forward(
+            {
+                "psto": np.concatenate([arrays["psto"], reflect_psto(arrays["psto"], self.psto)]),
+                "proprio": np.concatenate([arrays["proprio"], reflect_proprio(arrays["proprio"])]),
+            }
+        )
+        if self.last_distribution is not None:
+            self.last_distribution = self.last_distribution[:n]  # the plain rows', as a graph's
+        return 0.5 * (both[:n] + reflect_commands(both[n:]))
+
+    def _forward(self, arrays: dict[str, np.ndarray]) -> np.ndarray:
+        """The actor's outputs for validated groups (float32 arrays by group name)."""
         # rsl-rl's models take the 1-D groups concatenated in order as "obs", a CNN group by name.
         feeds = {"obs": np.ascontiguousarray(np.hstack([v for g, v in arrays.items() if g != "psto"]))}
         if "psto" in arrays:
@@ -568,20 +625,21 @@ class LearnedPolicy(Controller):
             "max_speed": self.max_speed,
             **self.meta,
             FULL_SPEED_KEY: self.full_speed,
+            SYMMETRIC_KEY: self._symmetric,
         }
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         save_checkpoint(path, payload)
         return path
 
-    def export_onnx(self, path: str | Path, symmetric: bool = False) -> Path:
+    def export_onnx(self, path: str | Path, symmetric: bool | None = None) -> Path:
         """Write this actor as ONNX (PSTO actor: inputs ``obs`` = proprio (N, 12) and ``psto``;
         teacher: ``obs`` = global_state; outputs ``actions`` and, for a Beta head, ``distribution``)
         with its configuration, and the SHA-256 of the checkpoint it came from, in the metadata.
 
-        ``symmetric`` (a PSTO actor only): the graph flies what ``PATH+sym`` flies, the actor's
-        output averaged with that of the reflected observation, reflected back
-        (:mod:`psto_mj.policies.reflected`); ``distribution`` is then the plain observation's."""
+        ``symmetric`` (a PSTO actor only; ``None``: as :attr:`symmetric`): the graph flies what
+        ``PATH+sym`` flies, the actor's output averaged with that of the reflected observation,
+        reflected back; ``distribution`` is then the plain observation's."""
         import onnx
 
         if self.actor is None:
@@ -589,7 +647,7 @@ class LearnedPolicy(Controller):
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.onnx")
-        onnx.save(self._onnx_model(symmetric), str(tmp))
+        onnx.save(self._onnx_model(self._symmetric if symmetric is None else symmetric), str(tmp))
         tmp.replace(path)
         return path
 
@@ -626,8 +684,8 @@ class _WithDistribution(torch.nn.Module):
 
 class _ReflectionAverage(torch.nn.Module):
     """A PSTO actor's export module averaged with its left-right reflection, in one graph: the
-    torch form of :class:`psto_mj.policies.reflected.Reflected`, from the same column map and
-    sign vector (:mod:`psto_mj.perception.reflection`)."""
+    torch form of :attr:`LearnedPolicy.symmetric`, from the same column map and sign vector
+    (:mod:`psto_mj.perception.reflection`)."""
 
     def __init__(self, inner: torch.nn.Module, psto: PSTOConfig) -> None:
         super().__init__()
@@ -698,23 +756,26 @@ def main(argv: list[str] | None = None) -> int:
     speed.add_argument(
         "--mean-speed", action="store_true", help="the written policy flies the actor's mean command as it is"
     )
-    parser.add_argument(
+    reflection = parser.add_mutually_exclusive_group()
+    reflection.add_argument(
         "--sym",
         action="store_true",
-        help="OUT.onnx only: a graph that averages a PSTO actor with its left-right reflection "
-        "(what PATH+sym flies, in one ONNX Runtime call)",
+        help="the written PSTO policy is averaged with its left-right reflection (what PATH+sym "
+        "flies; in an .onnx file, in its graph: one ONNX Runtime call)",
+    )
+    reflection.add_argument(
+        "--plain", action="store_true", help="the written policy is the network alone (what PATH+plain flies)"
     )
     args = parser.parse_args(argv)
-    if args.sym and not args.out.lower().endswith(".onnx"):
-        parser.error(f"--sym writes an ONNX graph; give OUT.onnx, not {args.out} (or fly PATH+sym)")
     full_speed = True if args.full_speed else False if args.mean_speed else None
     try:
         policy = LearnedPolicy(args.checkpoint, full_speed=full_speed)
     except (FileNotFoundError, PolicyLoadError) as err:
         parser.error(str(err))
     try:
-        onnx_out = args.out.lower().endswith(".onnx")
-        out = policy.export_onnx(args.out, args.sym) if onnx_out else policy.save(args.out)
+        if args.sym or args.plain:
+            policy.symmetric = args.sym
+        out = policy.export_onnx(args.out) if args.out.lower().endswith(".onnx") else policy.save(args.out)
     except ValueError as err:
         parser.error(str(err))
     print(f"{out} ({out.stat().st_size / 1e6:.2f} MB)")

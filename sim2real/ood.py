@@ -89,12 +89,14 @@ class BetaProbe:
     """Reads the Beta parameters of a policy's last call (no second forward pass), ``softplus(raw) + 1``
     as rsl-rl's Beta head computes them from the raw output of the actor's MLP: a policy on ONNX
     Runtime returns that raw output as its ``distribution`` output; on torch, a forward hook on the
-    MLP keeps it."""
+    MLP keeps it (for a symmetric policy it sees each row and its reflection, and keeps the
+    plain rows, as the session's output has them)."""
 
     def __init__(self, policy: Any) -> None:
         self._raw: Any = None
         self._handle = None
         self._policy = None
+        self._source = policy
         session = getattr(policy, "_session", None)
         if session is not None:
             if "distribution" in [o.name for o in session.get_outputs()]:
@@ -122,6 +124,8 @@ class BetaProbe:
         raw = self._raw.detach().numpy() if hasattr(self._raw, "detach") else self._raw
         raw = np.asarray(raw, np.float64)
         self._raw = None
+        if self._policy is None and getattr(self._source, "symmetric", False):
+            raw = raw[: len(raw) // 2]  # the hook saw [plain rows; reflected rows]
         # softplus(x) + 1 as torch computes it (x itself above its threshold of 20), in numpy: a
         # frame's two tiny tensors are not worth torch's dispatch.
         params = np.where(raw > 20.0, raw, np.log1p(np.exp(np.minimum(raw, 20.0)))) + 1.0

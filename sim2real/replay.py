@@ -127,15 +127,17 @@ def boundary_points(
 def load_policy(path: str | Path | None = None) -> Any:
     """A :class:`~psto_mj.policies.learned.LearnedPolicy` on ONNX Runtime (a replay is inference
     only): ``path``, else the shipped policy, else (until one ships) an untrained actor from seed 0,
-    which warns. ``PATH+sym`` (``psto+sym``: the shipped one) is that policy averaged with its
-    left-right reflection."""
-    from psto_mj.policies import LEARNED_NAME, REFLECTED_SUFFIX
+    which warns. ``PATH+sym`` is that policy averaged with its left-right reflection (as the
+    shipped one is), ``PATH+plain`` (``psto+plain``: the shipped one) its network alone."""
+    from psto_mj.policies import LEARNED_NAME, REFLECTION_SUFFIXES
     from psto_mj.policies.learned import LearnedPolicy, shipped_policy_path
-    from psto_mj.policies.reflected import reflected
 
-    if path is not None and str(path).lower().endswith(REFLECTED_SUFFIX):
-        base = str(path)[: -len(REFLECTED_SUFFIX)]
-        return reflected(load_policy(None if base.lower() == LEARNED_NAME else base))
+    suffix = next((x for x in REFLECTION_SUFFIXES if str(path).lower().endswith(x)), "") if path else ""
+    if suffix:
+        base = str(path)[: -len(suffix)]
+        policy = load_policy(None if base.lower() == LEARNED_NAME else base)
+        policy.symmetric = REFLECTION_SUFFIXES[suffix]
+        return policy
     if path is not None:
         return LearnedPolicy(path, runtime="onnx")
     if shipped_policy_path().is_file():

@@ -18,7 +18,7 @@ def _args(*argv: str):
 def test_the_shipped_policy_flies_behind_its_guard_and_the_1v1_ablation_alone():
     guard = make_controller("psto").task_overrides["guard"]
     assert guard["enabled"]
-    for name in ("psto", "psto+sym"):
+    for name in ("psto", "psto+plain"):
         env, controller = env_from_args(*_args("--controller", name))
         assert env.task.config.guard == GuardConfig(**guard) and env.task.config.num_pursuers == 2
     env, _ = env_from_args(*_args("--controller", "psto-1v1"))

@@ -115,40 +115,40 @@ SHIPPED_TABLE_II = (
     "first student=results/table2_student/results.csv",
 )
 PLANNER_2V1 = (
-    "psto=results/student_la_2v1/results.csv",
-    "psto seed 2=results/student_la_2v1_seed2/results.csv",
+    "psto+plain=results/student_la_2v1/results.csv",
+    "psto+plain seed 2=results/student_la_2v1_seed2/results.csv",
     "full-speed student=results/shipped_2v1/results.csv",
     "full-speed student seed 2=results/student_tfull_2v1_seed2/results.csv",
 )
 PLANNER_TABLE_II = (
-    "psto=results/table2_student_la/results.csv",
-    "psto seed 2=results/table2_student_la_seed2/results.csv",
+    "psto+plain=results/table2_student_la/results.csv",
+    "psto+plain seed 2=results/table2_student_la_seed2/results.csv",
     "full-speed student=results/table2_shipped/results.csv",
     "teacher=results/table2_teacher_tuned/results.csv",
 )
 SYM_TABLE_II = (
-    "psto+sym=results/table2_psto_sym/results.csv",
-    "psto+sym seed 2=results/table2_psto_sym_seed2/results.csv",
-    "psto=results/table2_student_la/results.csv",
-    "psto seed 2=results/table2_student_la_seed2/results.csv",
+    "psto=results/table2_psto_sym/results.csv",
+    "psto seed 2=results/table2_psto_sym_seed2/results.csv",
+    "psto+plain=results/table2_student_la/results.csv",
+    "psto+plain seed 2=results/table2_student_la_seed2/results.csv",
 )
 SYM_2V1 = (
-    "psto+sym=results/psto_sym_2v1/results.csv",
-    "psto+sym seed 2=results/psto_sym_2v1_seed2/results.csv",
-    "psto=results/student_la_2v1/results.csv",
-    "psto seed 2=results/student_la_2v1_seed2/results.csv",
+    "psto=results/psto_sym_2v1/results.csv",
+    "psto seed 2=results/psto_sym_2v1_seed2/results.csv",
+    "psto+plain=results/student_la_2v1/results.csv",
+    "psto+plain seed 2=results/student_la_2v1_seed2/results.csv",
 )
 SYM_STUDENT_TABLE_II = (
     "student_sym=results/table2_student_sym/results.csv",
     "student_sym seed 2=results/table2_student_sym_seed2/results.csv",
-    "psto+sym=results/table2_psto_sym/results.csv",
-    "psto+sym seed 2=results/table2_psto_sym_seed2/results.csv",
+    "psto=results/table2_psto_sym/results.csv",
+    "psto seed 2=results/table2_psto_sym_seed2/results.csv",
 )
 SYM_STUDENT_2V1 = (
     "student_sym=results/student_sym_2v1/results.csv",
     "student_sym seed 2=results/student_sym_2v1_seed2/results.csv",
-    "psto+sym=results/psto_sym_2v1/results.csv",
-    "psto+sym seed 2=results/psto_sym_2v1_seed2/results.csv",
+    "psto=results/psto_sym_2v1/results.csv",
+    "psto seed 2=results/psto_sym_2v1_seed2/results.csv",
 )
 LOOKAHEAD_TABLE_II = (
     "lookahead=results/table2_lookahead/results.csv",

@@ -13,7 +13,7 @@ from psto_mj.tasks import make_env
 
 
 def test_the_command_is_the_members_mean_flown_at_the_speed_limit(psto_observation):
-    both = make_controller("psto&psto+sym")
+    both = make_controller("psto+plain&psto")
     plain, sym = both.members
     env = make_env(3, 3, 2.0, seed=0)
     both.reset(env.task.config)
@@ -37,8 +37,8 @@ def test_a_policy_averaged_with_itself_flies_its_episode():
 
 
 def test_it_keeps_the_members_task_and_names_them():
-    both = make_controller("psto+sym & psto")
-    assert both.name == "psto+sym&psto"
+    both = make_controller("psto+plain & psto")
+    assert both.name == "psto+plain&psto" and [m.symmetric for m in both.members] == [False, True]
     assert both.task_overrides == make_controller("psto").task_overrides
 
 

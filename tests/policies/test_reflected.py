@@ -1,5 +1,6 @@
-"""``psto+sym``: the shipped policy averaged with its left-right reflection is exactly symmetric,
-is that average, flies like the policy, and is refused where no reflection is known."""
+"""The reflection average (``+sym``, what the shipped ``psto`` flies): a PSTO policy averaged with
+its left-right reflection is exactly symmetric, is that average, flies like the network, survives
+a save and an ONNX export, and is refused where no reflection is known; ``+plain`` is the network."""
 
 from __future__ import annotations
 
@@ -8,32 +9,42 @@ import pytest
 
 from psto_mj.perception.reflection import reflect_commands, reflect_proprio, reflect_psto
 from psto_mj.policies import make_controller, split_speed_suffix
-from psto_mj.policies.reflected import Reflected
+from psto_mj.policies.learned import LearnedPolicy
 from psto_mj.policies.rollout import run_episode
 from psto_mj.tasks import make_env
 
 
 @pytest.fixture(scope="module")
-def sym() -> Reflected:
-    return make_controller("psto+sym")
+def sym() -> LearnedPolicy:
+    return make_controller("psto")
 
 
-def test_it_flies_the_reflection_of_its_commands_in_the_reflected_world(sym, psto_observation):
+@pytest.fixture(scope="module")
+def plain() -> LearnedPolicy:
+    return make_controller("psto+plain")
+
+
+def test_the_shipped_policy_is_the_reflection_average_of_its_network(sym, plain):
+    assert sym.symmetric and sym.full_speed and sym.name == "psto"
+    assert not plain.symmetric and plain.full_speed and plain.name == "psto+plain"
+    assert make_controller("psto+sym").symmetric and make_controller("psto-1v1").symmetric
+
+
+def test_it_flies_the_reflection_of_its_commands_in_the_reflected_world(sym, plain, psto_observation):
     env = make_env(2, 3, 2.0, seed=0)
     sym.reset(env.task.config)
+    plain.reset(env.task.config)
     obs = psto_observation(1)
     mirrored = {"psto": reflect_psto(obs["psto"], sym.psto), "proprio": reflect_proprio(obs["proprio"])}
     here, there = sym.act(obs), sym.act(mirrored)
     np.testing.assert_allclose(there, reflect_commands(here), atol=1e-6)
-    # The plain policy is not symmetric; were it, the average would change nothing.
-    plain = sym.inner.act(mirrored) - reflect_commands(sym.inner.act(obs))
-    assert np.abs(plain).max() > 1e-3
-    # A command is the average of the two directions, at the speed limit like the policy's own.
-    raw = sym.inner.act_groups(obs)
-    mean = 0.5 * (raw + reflect_commands(sym.inner.act_groups(mirrored)))
+    # The network alone is not symmetric; were it, the average would change nothing.
+    assert np.abs(plain.act(mirrored) - reflect_commands(plain.act(obs))).max() > 1e-3
+    # A command is the average of the two directions, at the speed limit like the network's own.
+    mean = 0.5 * (plain.act_groups(obs) + reflect_commands(plain.act_groups(mirrored)))
     np.testing.assert_allclose(sym.act_arrays(obs["psto"], obs["proprio"]), mean, atol=1e-6)
     np.testing.assert_allclose(np.linalg.norm(here, axis=1), env.task.config.pursuer_max_speed, rtol=1e-6)
-    np.testing.assert_allclose(here, sym.inner.flown(mean, env.task.config.pursuer_max_speed), atol=1e-6)
+    np.testing.assert_allclose(here, plain.flown(mean, env.task.config.pursuer_max_speed), atol=1e-6)
 
 
 def test_a_symmetric_observation_gives_a_command_straight_ahead_or_back(sym, psto_observation):
@@ -58,53 +69,81 @@ def test_it_chases_and_the_same_seed_flies_the_same_episode(sym, closest_approac
 def test_names_suffixes_and_what_cannot_be_reflected():
     assert split_speed_suffix("runs/a/model_1.pt+full+sym") == ("runs/a/model_1.pt", "+full+sym")
     assert split_speed_suffix("psto+SYM") == ("psto", "+sym")
-    full = make_controller("psto+mean+sym")
-    assert isinstance(full, Reflected) and full.name == "psto+mean+sym" and not full.inner.full_speed
+    assert split_speed_suffix("psto+mean+Plain") == ("psto", "+mean+plain")
+    mean = make_controller("psto+mean+sym")
+    assert mean.name == "psto+mean+sym" and mean.symmetric and not mean.full_speed
     with pytest.raises(ValueError, match=r"reads critic; only a policy on psto and proprio"):
         make_controller("teacher+sym")
     with pytest.raises(ValueError, match=r"\+sym applies to a PSTO policy"):
         make_controller("apf+sym")
+    with pytest.raises(ValueError, match=r"\+plain applies to a PSTO policy"):
+        make_controller("janosov+plain")
     with pytest.raises(ValueError, match=r"psto\+sym\+full: put \+sym last \(psto\+full\+sym\)"):
         make_controller("psto+sym+full")
+    with pytest.raises(ValueError, match=r"psto\+plain\+mean: put \+plain last \(psto\+mean\+plain\)"):
+        make_controller("psto+plain+mean")
+
+
+def test_the_setting_survives_a_save_and_the_export_cli_sets_it(sym, tmp_path):
+    from psto_mj.policies.learned import main as export_main
+
+    assert LearnedPolicy(sym.save(tmp_path / "a.pt")).symmetric
+    export_main([str(sym.path), str(tmp_path / "b.pt"), "--plain"])
+    assert not LearnedPolicy(tmp_path / "b.pt").symmetric and LearnedPolicy(tmp_path / "b.pt").full_speed
+    export_main([str(tmp_path / "b.pt"), str(tmp_path / "c.pt"), "--sym"])
+    assert LearnedPolicy(tmp_path / "c.pt").symmetric
+    export_main([str(tmp_path / "b.pt"), str(tmp_path / "d.pt")])  # as the source says
+    assert not LearnedPolicy(tmp_path / "d.pt").symmetric
 
 
 @pytest.fixture(scope="module")
-def sym_onnx(tmp_path_factory, sym):
-    from psto_mj.policies.learned import LearnedPolicy
-
-    path = sym.inner.export_onnx(tmp_path_factory.mktemp("sym") / "psto_sym.onnx", symmetric=True)
+def sym_onnx(tmp_path_factory, plain):
+    path = plain.export_onnx(tmp_path_factory.mktemp("sym") / "psto_sym.onnx", symmetric=True)
     return path, LearnedPolicy(path)
 
 
-def test_the_symmetric_onnx_export_is_the_average_in_one_graph(sym, sym_onnx, psto_observation):
-    from psto_mj.policies.learned import LearnedPolicy
-
+def test_the_symmetric_onnx_export_is_the_average_in_one_graph(sym, plain, sym_onnx, psto_observation):
     path, graph = sym_onnx
     obs = psto_observation(3, n=4)
     here = graph.act_arrays(obs["psto"], obs["proprio"])
     np.testing.assert_allclose(here, sym.act_arrays(obs["psto"], obs["proprio"]), atol=1e-5)
-    # Its Beta parameters are the plain observation's, as the plain export's are.
-    plain = LearnedPolicy(sym.inner.path, runtime="onnx")
-    plain.act_arrays(obs["psto"], obs["proprio"])
-    np.testing.assert_allclose(graph.last_distribution, plain.last_distribution, atol=1e-5)
+    # Its Beta parameters are the plain observation's, as the plain export's are, and so are the
+    # numpy average's on ONNX Runtime.
+    plain_onnx = LearnedPolicy(plain.path, runtime="onnx", symmetric=False)
+    plain_onnx.act_arrays(obs["psto"], obs["proprio"])
+    np.testing.assert_allclose(graph.last_distribution, plain_onnx.last_distribution, atol=1e-5)
+    plain_onnx.symmetric = True
+    np.testing.assert_allclose(plain_onnx.act_arrays(obs["psto"], obs["proprio"]), here, atol=1e-5)
+    np.testing.assert_allclose(plain_onnx.last_distribution, graph.last_distribution, atol=1e-5)
     mirrored = graph.act_arrays(reflect_psto(obs["psto"], graph.psto), reflect_proprio(obs["proprio"]))
     np.testing.assert_allclose(mirrored, reflect_commands(here), atol=1e-5)
     # One row at a time gives what the batch gave: the graph pairs each row with its own reflection.
     np.testing.assert_allclose(graph.act_arrays(obs["psto"][2:3], obs["proprio"][2:3]), here[2:3], atol=1e-6)
-    # +sym on it is the file itself (averaging a symmetric policy again changes nothing); the
-    # checkpoint's ONNX runtime does not take a symmetric sibling for its own export.
-    assert graph.meta["symmetric"] is True and make_controller(f"{path}+sym").name == "psto_sym"
-    sibling = path.with_name("psto_policy.pt")
-    sibling.write_bytes(sym.inner.path.read_bytes())
-    path.replace(sibling.with_suffix(".onnx"))
-    onnx_runtime = LearnedPolicy(sibling, runtime="onnx")
-    np.testing.assert_allclose(
-        onnx_runtime.act_groups(obs), sym.inner.act_groups(obs), atol=1e-5
-    )  # the plain actor, exported in memory
+    # +sym on it averages nothing twice; +plain cannot undo what its graph does.
+    assert graph.meta["symmetric"] is True and graph.symmetric
+    np.testing.assert_allclose(make_controller(f"{path}+sym").act_groups(obs), here, atol=1e-6)
+    with pytest.raises(ValueError, match=r"is a symmetric ONNX export .*fly the checkpoint it came from"):
+        make_controller(f"{path}+plain")
+
+
+def test_a_checkpoint_on_onnx_runtime_takes_its_sibling_only_with_its_own_setting(
+    sym, plain, sym_onnx, tmp_path, psto_observation
+):
+    path, _ = sym_onnx
+    obs = psto_observation(4, n=3)
+    sibling = tmp_path / "psto_policy.pt"
+    sibling.write_bytes(sym.path.read_bytes())
+    sibling.with_suffix(".onnx").write_bytes(path.read_bytes())
+    for setting, reference in ((True, sym), (False, plain)):
+        fast = LearnedPolicy(sibling, runtime="onnx", symmetric=setting)
+        np.testing.assert_allclose(fast.act_groups(obs), reference.act_groups(obs), atol=1e-5)
+        fast.symmetric = not setting  # a checkpoint can switch, whatever graph it runs
+        np.testing.assert_allclose(
+            fast.act_groups(obs), (plain if setting else sym).act_groups(obs), atol=1e-5
+        )
 
 
 def test_the_symmetric_export_refuses_what_has_no_reflection(tmp_path):
-    from psto_mj.policies.learned import LearnedPolicy
     from psto_mj.policies.learned import main as export_main
 
     with pytest.raises(
@@ -112,5 +151,5 @@ def test_the_symmetric_export_refuses_what_has_no_reflection(tmp_path):
     ):
         LearnedPolicy(shipped="teacher").export_onnx(tmp_path / "t.onnx", symmetric=True)
     with pytest.raises(SystemExit):
-        export_main([str(LearnedPolicy().path), str(tmp_path / "p.pt"), "--sym"])
+        export_main([str(LearnedPolicy(shipped="teacher").path), str(tmp_path / "p.pt"), "--sym"])
     assert not (tmp_path / "p.pt").exists() and not (tmp_path / "t.onnx").exists()

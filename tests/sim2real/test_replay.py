@@ -291,20 +291,22 @@ def test_a_full_speed_policy_flies_its_directions_at_the_limit_and_records_its_o
     assert not np.allclose(mean.command[ok], full.command[ok])
 
 
-def test_a_reflected_policy_replays_the_average_of_the_policy_and_its_reflection():
-    """``--policy psto+sym``: each recorded action is the reflection average of the shipped policy
-    on the recorded PSTO and proprioception, and differs from the plain policy's."""
+def test_the_shipped_policy_replays_the_average_of_its_network_and_its_reflection():
+    """``--policy psto`` (and ``psto+sym``): each recorded action is the reflection average of the
+    shipped network on the recorded PSTO and proprioception; ``psto+plain`` replays the network."""
     from psto_mj.perception.reflection import reflect_commands, reflect_proprio, reflect_psto
-    from psto_mj.policies.reflected import Reflected
 
-    sym = load_policy("psto+sym")
-    assert isinstance(sym, Reflected) and sym.inner.full_speed
+    sym, plain = load_policy(None), load_policy("psto+plain")
+    assert sym.symmetric and load_policy("psto+sym").symmetric and not plain.symmetric and sym.full_speed
     out = replay_log(scenes.DATA / "delays", [0, 1], 2, sym)
     ok = out.valid.all(axis=1)
     psto, proprio = out.psto[ok].reshape(-1, *CFG.shape), out.proprio[ok].reshape(-1, 12)
-    plain = load_policy(None)
     mine = plain.act_arrays(psto, proprio)
     mirrored = reflect_commands(plain.act_arrays(reflect_psto(psto, CFG), reflect_proprio(proprio)))
     np.testing.assert_allclose(out.action[ok].reshape(-1, 2), 0.5 * (mine + mirrored), atol=1e-5)
     assert np.abs(mine - mirrored).max() > 1e-3
-    np.testing.assert_allclose(out.command[ok], sym.inner.flown(out.action[ok], sym.max_speed), atol=1e-9)
+    np.testing.assert_allclose(out.command[ok], sym.flown(out.action[ok], sym.max_speed), atol=1e-9)
+    alone = replay_log(scenes.DATA / "delays", [0, 1], 2, plain)  # its own previous actions
+    psto, proprio = alone.psto[ok].reshape(-1, *CFG.shape), alone.proprio[ok].reshape(-1, 12)
+    np.testing.assert_allclose(alone.action[ok].reshape(-1, 2), plain.act_arrays(psto, proprio), atol=1e-5)
+    assert np.abs(alone.action[ok].reshape(-1, 2) - sym.act_arrays(psto, proprio)).max() > 1e-3
