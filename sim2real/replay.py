@@ -127,18 +127,18 @@ def boundary_points(
 def load_policy(path: str | Path | None = None) -> Any:
     """A :class:`~psto_mj.policies.learned.LearnedPolicy` on ONNX Runtime (a replay is inference
     only): ``path``, else the shipped policy, else (until one ships) an untrained actor from seed 0,
-    which warns. ``PATH+sym`` is that policy averaged with its left-right reflection (as the
-    shipped one is), ``PATH+plain`` (``psto+plain``: the shipped one) its network alone."""
+    which warns (``psto`` names the shipped one too). ``PATH+sym`` is that policy averaged with its
+    left-right reflection (as the shipped one is), ``PATH+plain`` (``psto+plain``) its network
+    alone."""
     from psto_mj.policies import LEARNED_NAME, REFLECTION_SUFFIXES
     from psto_mj.policies.learned import LearnedPolicy, shipped_policy_path
 
     suffix = next((x for x in REFLECTION_SUFFIXES if str(path).lower().endswith(x)), "") if path else ""
     if suffix:
-        base = str(path)[: -len(suffix)]
-        policy = load_policy(None if base.lower() == LEARNED_NAME else base)
+        policy = load_policy(str(path)[: -len(suffix)])
         policy.symmetric = REFLECTION_SUFFIXES[suffix]
         return policy
-    if path is not None:
+    if path is not None and str(path).lower() != LEARNED_NAME:
         return LearnedPolicy(path, runtime="onnx")
     if shipped_policy_path().is_file():
         return LearnedPolicy(runtime="onnx")
@@ -463,8 +463,8 @@ def _parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument(
         "--policy", default=None,
-        help="policy .pt/.onnx (default: the shipped policy); PATH+sym or psto+sym: averaged with its "
-        "left-right reflection",
+        help="policy .pt/.onnx (default and psto: the shipped policy, averaged with its left-right "
+        "reflection); PATH+sym: a policy so averaged; PATH+plain or psto+plain: its network alone",
     )  # fmt: skip
     p.add_argument(
         "--arena-radius", type=float, default=None, help=f"virtual boundary radius, m ({ArenaConfig.radius})"
