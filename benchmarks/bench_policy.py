@@ -54,8 +54,8 @@ def main() -> None:
         policy = LearnedPolicy(path, symmetric=False) if path else LearnedPolicy.untrained(0)
         onnx_path = policy.export_onnx("/tmp/psto_bench_policy.onnx")
         sym_graph = LearnedPolicy(policy.export_onnx("/tmp/psto_bench_policy_sym.onnx", symmetric=True))
-        sym_torch = LearnedPolicy(path, symmetric=True) if path else LearnedPolicy.untrained(0)
-    sym_torch.symmetric = True
+        sym_torch = LearnedPolicy(path) if path else LearnedPolicy.untrained(0)
+    sym_torch.symmetric = True  # the shipped file says so already; an untrained actor does not
     onnx, sym_onnx = LearnedPolicy(onnx_path), LearnedPolicy(onnx_path, symmetric=True)
     rng = np.random.default_rng(0)
     psto = rng.uniform(0, 10, (1, 2, 6, 120)).astype(np.float32)
