@@ -24,7 +24,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from psto_mj.cli import add_override_flag, fail, flag_error, parse_assignments, parse_list
 from psto_mj.evaluation.cluster import require_ray
@@ -210,8 +210,9 @@ def _controller_specs(
             fail(parser, f"--controller {name}: {err}")
         # An ensemble (A&B) is named and resolved member by member.
         members = [_spec_names(part.strip()) for part in name.split(ENSEMBLE_SEPARATOR)]
-        label, source = (ENSEMBLE_SEPARATOR.join(m[i] for m in members) for i in (0, 1))
-        learned, base = members[0][2], members[0][3]
+        label = ENSEMBLE_SEPARATOR.join(m.label for m in members)
+        source = ENSEMBLE_SEPARATOR.join(m.source for m in members)
+        learned, base = members[0].learned, members[0].base
         while label in {s.label for s in specs}:
             label += "'"
         # A policy perceives through the PSTO grid it was trained with, whatever the default is.
@@ -225,10 +226,19 @@ def _controller_specs(
     return specs
 
 
-def _spec_names(name: str) -> tuple[str, str, bool, str]:
-    """(label, source, learned, base) of one controller spec: the label its rows carry, the spec
-    a worker builds it from (a file by its absolute path: workers may run in another directory,
-    or on another machine), whether it is learned, and its name without parameters or suffix."""
+class _SpecNames(NamedTuple):
+    """How one controller spec is named: the label its rows carry, the spec a worker builds it
+    from (a file by its absolute path: workers may run in another directory, or on another
+    machine), whether it is learned, and its name without parameters or suffix."""
+
+    label: str
+    source: str
+    learned: bool
+    base: str
+
+
+def _spec_names(name: str) -> _SpecNames:
+    """The :class:`_SpecNames` of one controller spec (an ensemble's member, or a controller)."""
     from psto_mj.policies import controller_names, split_speed_suffix
     from psto_mj.policies.heuristics import is_heuristic, split_spec
 
@@ -244,7 +254,7 @@ def _spec_names(name: str) -> tuple[str, str, bool, str]:
         label, source = f"{base}@{Path(params).stem}", f"{base}@{params}"
     else:
         label, source = f"{base}@{'params' if kind == 'json' else params}", f"{base}@{params}"
-    return label + suffix, source + suffix, learned, base
+    return _SpecNames(label + suffix, source + suffix, learned, base)
 
 
 def _conditions(
