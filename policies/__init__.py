@@ -50,6 +50,19 @@ def split_speed_suffix(key: str) -> tuple[str, str]:
     return base, suffix.lower()
 
 
+def last_suffix(key: str, suffixes: dict[str, bool]) -> tuple[str, str]:
+    """``(base, suffix)`` for ``key`` ending in one of ``suffixes`` (any case), ``(key, "")``
+    without one. Two of the same kind in a row (``psto+plain+sym``, ``PATH+full+mean``) contradict
+    or repeat each other and are refused."""
+    suffix = next((x for x in suffixes if key.lower().endswith(x)), "")
+    base = key[: len(key) - len(suffix)]
+    if suffix and (before := next((x for x in suffixes if base.lower().endswith(x)), "")):
+        raise ValueError(
+            f"{key}: {before} and {suffix} set the same thing; give one of {', '.join(suffixes)}"
+        )
+    return base, suffix
+
+
 def controller_names() -> list[str]:
     """Names :func:`make_controller` accepts besides file paths."""
     return [
@@ -92,10 +105,11 @@ def make_controller(name: str | Path) -> Controller:
         return Averaged([make_controller(p) for p in parts])
     key = str(name)
     # One suffix at a time, the last first: PATH+full+sym reflects PATH+full.
-    if suffix := next((x for x in REFLECTION_SUFFIXES if key.lower().endswith(x)), ""):
-        return _reflection(key[: -len(suffix)], suffix)
-    if suffix := next((x for x in SPEED_SUFFIXES if key.lower().endswith(x)), ""):
-        base = key[: -len(suffix)]
+    base, suffix = last_suffix(key, REFLECTION_SUFFIXES)
+    if suffix:
+        return _reflection(base, suffix)
+    base, suffix = last_suffix(key, SPEED_SUFFIXES)
+    if suffix:
         if last := next((x for x in REFLECTION_SUFFIXES if base.lower().endswith(x)), ""):
             inner = base[: -len(last)]
             raise ValueError(f"{key}: put {last} last ({inner}{suffix}{last})")
@@ -178,6 +192,7 @@ __all__ = [
     "Controller",
     "controller_help",
     "controller_names",
+    "last_suffix",
     "make_controller",
     "split_speed_suffix",
 ]

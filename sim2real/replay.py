@@ -130,12 +130,12 @@ def load_policy(path: str | Path | None = None) -> Any:
     which warns (``psto`` names the shipped one too). ``PATH+sym`` is that policy averaged with its
     left-right reflection (as the shipped one is), ``PATH+plain`` (``psto+plain``) its network
     alone."""
-    from psto_mj.policies import LEARNED_NAME, REFLECTION_SUFFIXES
+    from psto_mj.policies import LEARNED_NAME, REFLECTION_SUFFIXES, last_suffix
     from psto_mj.policies.learned import LearnedPolicy, shipped_policy_path
 
-    suffix = next((x for x in REFLECTION_SUFFIXES if str(path).lower().endswith(x)), "") if path else ""
+    base, suffix = last_suffix(str(path), REFLECTION_SUFFIXES) if path else ("", "")
     if suffix:
-        policy = load_policy(str(path)[: -len(suffix)])
+        policy = load_policy(base)
         policy.symmetric = REFLECTION_SUFFIXES[suffix]
         return policy
     if path is not None and str(path).lower() != LEARNED_NAME:

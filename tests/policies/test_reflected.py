@@ -82,6 +82,12 @@ def test_names_suffixes_and_what_cannot_be_reflected():
         make_controller("psto+sym+full")
     with pytest.raises(ValueError, match=r"psto\+plain\+mean: put \+plain last \(psto\+mean\+plain\)"):
         make_controller("psto+plain+mean")
+    # Two suffixes of one kind contradict or repeat each other: refused, not "the last one wins".
+    for key, pair in (("psto+plain+sym", r"\+plain and \+sym"), ("psto+full+MEAN", r"\+full and \+mean")):
+        with pytest.raises(ValueError, match=rf"{pair} set the same thing"):
+            make_controller(key)
+    with pytest.raises(ValueError, match=r"\+sym and \+sym set the same thing; give one of \+sym, \+plain"):
+        make_controller("psto+full+sym+sym")
 
 
 def test_the_setting_survives_a_save_and_the_export_cli_sets_it(sym, tmp_path):

@@ -299,6 +299,8 @@ def test_the_shipped_policy_replays_the_average_of_its_network_and_its_reflectio
     sym, plain = load_policy(None), load_policy("psto+plain")
     assert sym.symmetric and load_policy("psto+sym").symmetric and not plain.symmetric and sym.full_speed
     assert load_policy("psto").path == sym.path == plain.path
+    with pytest.raises(ValueError, match=r"psto\+sym\+plain: \+sym and \+plain set the same thing"):
+        load_policy("psto+sym+plain")
     out = replay_log(scenes.DATA / "delays", [0, 1], 2, sym)
     ok = out.valid.all(axis=1)
     psto, proprio = out.psto[ok].reshape(-1, *CFG.shape), out.proprio[ok].reshape(-1, 12)
