@@ -6,285 +6,67 @@ dual-stream CNN on ``psto`` + ``proprio``) and the privileged-state teacher (``k
 
 A checkpoint written by ``python -m psto_mj.train`` holds the actor's weights and
 architecture, the PSTO encoder configuration it was trained with and the training task
-configuration; an ONNX export carries the same information in its metadata. Both act with
-the Beta distribution's mean (deterministic), mapped to body-frame velocities in m/s.
+configuration (:mod:`psto_mj.policies.policy_files`); an ONNX export carries the same information
+in its metadata (:mod:`psto_mj.policies.onnx_graphs`). Both act with the Beta distribution's mean
+(deterministic), mapped to body-frame velocities in m/s. The architectures a checkpoint's
+``actor_cfg`` builds are :mod:`psto_mj.policies.architectures`' (also importable from here).
 """
 
 from __future__ import annotations
 
 import contextlib
-import hashlib
-import io
-import json
 import warnings
-from collections.abc import Iterable
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDict
 
 from psto_mj.control.controllers import at_speed_limit, clip_speed
 from psto_mj.perception.psto import PSTOConfig
-from psto_mj.perception.reflection import (
-    PROPRIO_SIGNS,
-    mirror_columns,
-    reflect_commands,
-    reflect_proprio,
-    reflect_psto,
+from psto_mj.perception.reflection import reflect_commands, reflect_proprio, reflect_psto
+from psto_mj.policies.architectures import (
+    DEFAULT_ACTOR_CFG,
+    DEFAULT_BASELINE_CFGS,
+    DEFAULT_TEACHER_CFG,
+    actor_kind,
+    actor_obs_groups,
+    build_actor,
 )
-from psto_mj.policies.actor import actor_obs_example
 from psto_mj.policies.base import GROUP_KEYS, Controller
-from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError, library_mismatch
+from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError
+from psto_mj.policies.onnx_graphs import export_model, file_sha256, onnx_info, session
+from psto_mj.policies.policy_files import (
+    ACTOR_KEYS,
+    CHECKPOINT_FORMAT,
+    FULL_SPEED_KEY,
+    PROVENANCE,
+    SYMMETRIC_KEY,
+    demonstrator_provenance,
+    flight_overrides,
+    read_checkpoint,
+    save_checkpoint,
+    shipped_policy_path,
+)
 
-CHECKPOINT_FORMAT = "psto_mj.checkpoint"
-ONNX_METADATA_KEY = "psto_mj"
-SHIPPED_POLICY = "psto_policy.pt"
-PROVENANCE = ("iteration", "stage", "samples", "wall_time", "task", "teacher", "demonstrator")
-"""What a policy file keeps of the run that made it (a slim file keeps it too): ``teacher`` is the
-policy a student learned from (``training.checkpoints.teacher_provenance``), ``demonstrator`` the
-warm start's (:func:`demonstrator_provenance`)."""
-FULL_SPEED_KEY = "full_speed"
-"""A policy file's flight setting: every command flown at the speed limit (:class:`LearnedPolicy`)."""
-SYMMETRIC_KEY = "symmetric"
-"""A policy file's second flight setting: the actor averaged with its left-right reflection
-(:attr:`LearnedPolicy.symmetric`; the shipped student's is set). In an ONNX export's metadata it
-says the graph does the averaging itself (``export_onnx(..., symmetric=True)``)."""
 REFLECTABLE_GROUPS = ("psto", "proprio")
 """The observation groups whose reflection is known; an actor reading others cannot be reflected."""
 RUNTIMES = ("torch", "onnx")
-SHIPPED_POLICIES = {
-    "psto": SHIPPED_POLICY,
-    "teacher": "teacher_policy.pt",
-    "reactive": "reactive_policy.pt",
-    "velocity": "velocity_policy.pt",
-    "separated": "separated_policy.pt",
-    "open": "open_policy.pt",
-}
-"""Named policies that ship in ``psto_mj/data``: the PSTO policy, the privileged-state teacher and
-the paper's learned baselines."""
-DEFAULT_ACTOR_CFG: dict[str, Any] = {
-    "hidden_dims": [256, 128],
-    "activation": "elu",
-    "encoder": {"channels": [8, 16]},
-}
-DEFAULT_TEACHER_CFG: dict[str, Any] = {
-    "kind": "teacher",
-    "hidden_dims": [256, 128],
-    "entity_dim": 64,
-    "activation": "elu",
-}
-DEFAULT_BASELINE_CFGS: dict[str, dict[str, Any]] = {
-    **{
-        kind: {"kind": kind, "hidden_dims": [256, 128], "activation": "elu"}
-        for kind in ("reactive", "velocity")
-    },
-    "separated": {
-        "kind": "separated",
-        "hidden_dims": [256, 128],
-        "activation": "elu",
-        "encoder": {"channels": [8, 16]},
-    },
-    "open": {"kind": "open", "hidden_dims": [256, 128], "entity_dim": 64, "heads": 4, "activation": "elu"},
-}
-"""The paper's learned baselines (:mod:`psto_mj.policies.baselines`): Purely Reactive,
-Velocity-Aware, Separated-Input and OPEN."""
-BASELINE_KINDS = tuple(DEFAULT_BASELINE_CFGS)
-ACTOR_OBS_GROUPS: dict[str, list[str]] = {
-    "psto": ["psto", "proprio"],
-    "teacher": ["critic"],
-    # The MLP baselines pick their few fields out of global_state themselves.
-    "reactive": ["psto", "proprio", "critic"],
-    "velocity": ["psto", "proprio", "critic"],
-    "separated": ["psto", "proprio", "intent"],
-    "open": ["critic", "intent"],
-}
-"""What each kind of actor reads, as training's observation groups."""
-ACTOR_KINDS = tuple(ACTOR_OBS_GROUPS)
-ACTOR_KEYS = ("actor_cfg", "actor_state_dict", "psto", "max_speed")
-"""What every checkpoint holds: enough to rebuild the actor (:meth:`LearnedPolicy.save` writes only these)."""
 
 
+# The policy-file and architecture names users import from here as well (docs/public_api.md).
 __all__ = [
+    "CHECKPOINT_FORMAT",
+    "DEFAULT_BASELINE_CFGS",
+    "DEFAULT_TEACHER_CFG",
     "LearnedPolicy",
     "LibraryMismatchError",
     "PolicyLoadError",
     "build_actor",
     "read_checkpoint",
     "save_checkpoint",
+    "shipped_policy_path",
 ]
-
-
-def beta_distribution_cfg(max_speed: float) -> dict[str, Any]:
-    """rsl-rl distribution config: Beta samples in [0, 1]^2 scaled to [-v_max, v_max]^2 (the env
-    then limits the norm to v_max)."""
-    return {
-        "class_name": "rsl_rl.modules.distribution:BetaDistribution",
-        "action_range": (-max_speed, max_speed),
-    }
-
-
-def gaussian_distribution_cfg(max_speed: float) -> dict[str, Any]:
-    """rsl-rl distribution config: a tanh-squashed Gaussian scaled to [-v_max, v_max]^2, the head
-    rsl-rl's SAC requires (its log-probabilities are exact under the squashing)."""
-    return {
-        "class_name": "rsl_rl.modules.distribution:SquashedGaussianDistribution",
-        "action_range": (-max_speed, max_speed),
-    }
-
-
-HEADS = {"beta": beta_distribution_cfg, "gaussian": gaussian_distribution_cfg}
-"""An actor configuration's ``head`` (absent: ``beta``, every actor before SAC): its output distribution."""
-
-
-def actor_head(actor_cfg: dict[str, Any]) -> str:
-    """``beta`` (PPO and distillation) or ``gaussian`` (SAC) for ``actor_cfg``."""
-    head = actor_cfg.get("head", "beta")
-    if head not in HEADS:
-        raise PolicyLoadError(f"unknown actor head {head!r}; known: {', '.join(HEADS)}")
-    return head
-
-
-def actor_kind(actor_cfg: dict[str, Any]) -> str:
-    """``psto`` or ``teacher`` (checkpoints written before the teacher existed have no ``kind``)."""
-    kind = actor_cfg.get("kind", "psto")
-    if kind not in ACTOR_KINDS:
-        raise PolicyLoadError(f"unknown actor kind {kind!r}; known: {', '.join(ACTOR_KINDS)}")
-    return kind
-
-
-def actor_obs_groups(actor_cfg: dict[str, Any]) -> list[str]:
-    """The observation groups the actor reads (the training VecEnv's names)."""
-    return list(ACTOR_OBS_GROUPS[actor_kind(actor_cfg)])
-
-
-def rsl_actor_cfg(actor_cfg: dict[str, Any], max_speed: float) -> dict[str, Any]:
-    """rsl-rl's model configuration (``class_name`` + keyword arguments) for ``actor_cfg``."""
-    cfg = {k: v for k, v in actor_cfg.items() if k not in ("class_name", "kind", "head")}
-    cfg.setdefault("distribution_cfg", HEADS[actor_head(actor_cfg)](max_speed))
-    kind = actor_kind(actor_cfg)
-    if kind == "psto":
-        return {"class_name": "psto_mj.policies.actor:PSTOActor", **cfg}
-    if kind in ("reactive", "velocity"):
-        return {"class_name": "psto_mj.policies.baselines:BaselineActor", "kind": kind, **cfg}
-    if kind == "separated":
-        return {"class_name": "psto_mj.policies.baselines:SeparatedActor", **cfg}
-    # State actors: rsl-rl's MLPModel with an entity network in place of its MLP.
-    network_keys = ("hidden_dims", "entity_dim", "heads", "activation", "proximity")
-    network = {k: cfg.pop(k) for k in network_keys if k in cfg}
-    name = (
-        "psto_mj.policies.baselines:AttentionNetwork"
-        if kind == "open"
-        else "psto_mj.policies.teacher:EntitySetNetwork"
-    )
-    return {"class_name": "MLPModel", "network_cfg": {"class_name": name, **network}, **cfg}
-
-
-def build_actor(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> torch.nn.Module:
-    """The actor network exactly as training builds it (through rsl-rl) for these settings.
-
-    Raises :class:`LibraryMismatchError` when rsl-rl cannot build even the default architecture
-    (its API changed), :class:`PolicyLoadError` when only ``actor_cfg`` cannot be built.
-    """
-    try:
-        return _build(actor_cfg, psto, max_speed)
-    except (TypeError, ValueError, KeyError, AttributeError) as err:
-        if actor_cfg != DEFAULT_ACTOR_CFG:
-            try:
-                _build(DEFAULT_ACTOR_CFG, PSTOConfig(), max_speed)
-            except (TypeError, ValueError, KeyError, AttributeError):
-                raise library_mismatch("rsl-rl-lib", err) from err
-            raise PolicyLoadError(f"the actor architecture {actor_cfg} cannot be built: {err}") from err
-        raise library_mismatch("rsl-rl-lib", err) from err
-
-
-def observation_example(psto: PSTOConfig) -> TensorDict:
-    """One row of zeros of every observation group a model may read (``psto``, ``proprio``,
-    ``critic``, ``intent``), shaped as the task makes them with ``psto``."""
-    from psto_mj.tasks.kernels import GLOBAL_STATE_DIM
-    from psto_mj.tasks.perception import intent_dim
-
-    obs = actor_obs_example(psto.rows, psto.cols)
-    obs["critic"] = torch.zeros(1, GLOBAL_STATE_DIM)
-    obs["intent"] = torch.zeros(1, intent_dim(psto))
-    return obs
-
-
-def _build(actor_cfg: dict[str, Any], psto: PSTOConfig, max_speed: float) -> torch.nn.Module:
-    from rsl_rl.utils import resolve_class
-
-    cls, cfg = resolve_class(rsl_actor_cfg(actor_cfg, max_speed))
-    obs = observation_example(psto)
-    with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints a note about shared encoders
-        return cls(obs, {"actor": actor_obs_groups(actor_cfg)}, "actor", 2, **cfg)
-
-
-def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
-    """Write atomically: a crash mid-write never leaves a broken checkpoint behind."""
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(path)
-
-
-def demonstrator_provenance(train: dict[str, Any] | None) -> dict[str, Any] | None:
-    """What a training run's warm start cloned, from its recorded ``train_config``: the
-    demonstrator (a heuristic spec or a policy file), its DAgger rounds and the actor they started
-    from; None when the run cloned nothing (a distillation run, no episodes or demonstrator, or
-    ``init_actor`` without rounds). ``TrainingRun`` asks the same question to decide whether the
-    warm start runs, so the record and the run cannot disagree."""
-    if not train or train.get("algorithm") == "distillation":
-        return None  # a distillation run learns from its teacher instead
-    if train.get("bc_episodes", 0) <= 0 or not train.get("bc_controller"):
-        return None
-    init = train.get("init_actor", "")
-    if init and train.get("bc_dagger", 0) <= 0:
-        return None  # an init actor replaces the warm start unless rounds start from it
-    stage_controllers = list(train.get("bc_stage_controllers") or ())
-    return {
-        "controller": train["bc_controller"],
-        "dagger_rounds": int(train.get("bc_dagger", 0)),
-        **({"init_actor": init} if init else {}),
-        # per stage, "" where bc_controller demonstrated
-        **({"stage_controllers": stage_controllers} if stage_controllers else {}),
-    }
-
-
-def read_checkpoint(
-    path: str | Path, required: Iterable[str] = ACTOR_KEYS, kind: str = "policy file"
-) -> dict:
-    """The payload of a checkpoint written by :func:`save_checkpoint`, validated.
-
-    Raises :class:`PolicyLoadError` when ``path`` cannot be unpickled, is not of
-    :data:`CHECKPOINT_FORMAT`, or lacks one of the ``required`` keys (``kind`` names what was
-    expected in that message, e.g. "training checkpoint").
-    """
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # torch raises many types for a damaged file
-        raise PolicyLoadError(f"{path} is not a readable checkpoint (corrupt or truncated?): {err}") from err
-    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
-        raise PolicyLoadError(
-            f"{path} is not a psto_mj checkpoint (no format={CHECKPOINT_FORMAT!r}); "
-            "pass a file written by python -m psto_mj.train or its ONNX export"
-        )
-    missing = [k for k in required if k not in data]
-    if missing:
-        raise PolicyLoadError(f"{path} is not a psto_mj {kind}: it lacks {', '.join(missing)}")
-    return data
-
-
-def shipped_policy_path(name: str = "psto") -> Path:
-    """Where a policy that ships with the package lives (``name``: a key of SHIPPED_POLICIES)."""
-    return Path(str(resources.files("psto_mj") / "data" / SHIPPED_POLICIES[name]))
-
-
-def flight_overrides(task: dict[str, Any] | None) -> dict[str, Any]:
-    """The TaskConfig overrides a policy flies with, from its training task (or its ONNX
-    metadata): the collision guard, when it trained behind one (its commands assume it)."""
-    guard = (task or {}).get("guard")
-    return {"guard": dict(guard)} if isinstance(guard, dict) and guard.get("enabled") else {}
 
 
 class LearnedPolicy(Controller):
@@ -399,7 +181,7 @@ class LearnedPolicy(Controller):
             model = onnx.load(str(path))
         except Exception as err:
             raise PolicyLoadError(f"{path} is not a readable ONNX file: {err}") from err
-        info = _onnx_info(model)
+        info = onnx_info(model)
         if info is None:
             raise PolicyLoadError(f"{path} is an ONNX file but not a psto_mj policy export (no metadata)")
         self.psto = PSTOConfig(**info["psto"])
@@ -407,7 +189,7 @@ class LearnedPolicy(Controller):
         self.actor_cfg = info.get("actor_cfg", {})
         self.meta = info
         self.task_overrides = flight_overrides(info)
-        self._session = _session(model)
+        self._session = session(model)
         self._graph_symmetric = bool(info.get(SYMMETRIC_KEY))
 
     def _attach_onnx_runtime(self) -> None:
@@ -420,14 +202,14 @@ class LearnedPolicy(Controller):
         if sibling.is_file():
             with contextlib.suppress(Exception):  # unreadable or foreign: export instead
                 model = onnx.load(str(sibling))
-                info = _onnx_info(model) or {}
+                info = onnx_info(model) or {}
                 if (
-                    info.get("source_sha256") == _sha256(self.path)
+                    info.get("source_sha256") == file_sha256(self.path)
                     and bool(info.get(SYMMETRIC_KEY)) == self._symmetric
                 ):
-                    self._session, self._graph_symmetric = _session(model), self._symmetric
+                    self._session, self._graph_symmetric = session(model), self._symmetric
                     return
-        self._session = _session(self._onnx_model(self._symmetric))
+        self._session = session(self._onnx_model(self._symmetric))
         self._graph_symmetric = self._symmetric
 
     @property
@@ -446,37 +228,17 @@ class LearnedPolicy(Controller):
                     f"{self.path} is a symmetric ONNX export (its graph averages the actor with its "
                     "reflection); fly the checkpoint it came from, or export it without --sym"
                 )
-            self._session, self._graph_symmetric = _session(self._onnx_model()), False
+            self._session, self._graph_symmetric = session(self._onnx_model()), False
         self._symmetric = value
 
     def _onnx_model(self, symmetric: bool = False) -> Any:
-        """This actor as an ONNX model (inputs ``obs`` [, ``psto``], outputs ``actions`` and, for a
-        Beta head, ``distribution``: the raw parameters before softplus) with its configuration;
-        ``symmetric``: the actor averaged with its reflection (:class:`_ReflectionAverage`)."""
+        """This actor as an ONNX model (:func:`~psto_mj.policies.onnx_graphs.export_model`) with its
+        configuration, provenance, flight settings and the checkpoint's SHA-256 in the metadata;
+        ``symmetric``: the actor averaged with its reflection in the graph."""
         import dataclasses
 
-        import onnx
-
-        graph = self.actor.as_onnx().eval()
         if symmetric:
             self.check_reflectable()
-            graph = _ReflectionAverage(graph, self.psto)
-        wrapper = _WithDistribution(graph)
-        buf = io.BytesIO()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation chatter
-            torch.onnx.export(
-                wrapper,
-                wrapper.get_dummy_inputs(),
-                buf,
-                export_params=True,
-                opset_version=18,
-                input_names=wrapper.input_names,
-                output_names=wrapper.output_names,
-                dynamic_axes={n: {0: "batch"} for n in (*wrapper.input_names, *wrapper.output_names)},
-                dynamo=False,
-            )
-        model = onnx.load_from_string(buf.getvalue())
         info = {
             "psto": dataclasses.asdict(self.psto),
             "max_speed": self.max_speed,
@@ -487,10 +249,8 @@ class LearnedPolicy(Controller):
         info[SYMMETRIC_KEY] = symmetric
         info.update(self.task_overrides)
         if self.path is not None:
-            info["source_sha256"] = _sha256(self.path)
-        entry = model.metadata_props.add()
-        entry.key, entry.value = ONNX_METADATA_KEY, json.dumps(info)
-        return model
+            info["source_sha256"] = file_sha256(self.path)
+        return export_model(self.actor.as_onnx().eval(), info, self.psto if symmetric else None)
 
     @property
     def kind(self) -> str:
@@ -650,89 +410,6 @@ class LearnedPolicy(Controller):
         onnx.save(self._onnx_model(self._symmetric if symmetric is None else symmetric), str(tmp))
         tmp.replace(path)
         return path
-
-
-class _WithDistribution(torch.nn.Module):
-    """rsl-rl's export wrapper with a second output: what its MLP hands the distribution head (the
-    Beta parameters before softplus), kept by a forward hook, so an ONNX policy can tell saturated
-    and near-uniform actions apart as the torch one does."""
-
-    def __init__(self, inner: torch.nn.Module) -> None:
-        super().__init__()
-        self.inner = inner
-        self._raw: torch.Tensor | None = None
-        head = type(getattr(inner, "deterministic_output", None)).__name__
-        self.has_distribution = "Beta" in head and hasattr(inner, "mlp")
-        if self.has_distribution:
-            inner.mlp.register_forward_hook(self._keep)
-        self.input_names = inner.input_names
-        self.output_names = [*inner.output_names] + (["distribution"] if self.has_distribution else [])
-
-    def _keep(self, module: Any, inputs: Any, output: torch.Tensor) -> None:
-        self._raw = output
-
-    def get_dummy_inputs(self) -> Any:
-        return self.inner.get_dummy_inputs()
-
-    def forward(self, *inputs: torch.Tensor) -> Any:
-        out = self.inner(*inputs)
-        if not self.has_distribution:
-            return out
-        plain_rows = getattr(self.inner, "plain_rows", None)  # a reflection average ran 2N rows
-        return out, (plain_rows(self._raw) if plain_rows else self._raw)
-
-
-class _ReflectionAverage(torch.nn.Module):
-    """A PSTO actor's export module averaged with its left-right reflection, in one graph: the
-    torch form of :attr:`LearnedPolicy.symmetric`, from the same column map and sign vector
-    (:mod:`psto_mj.perception.reflection`)."""
-
-    def __init__(self, inner: torch.nn.Module, psto: PSTOConfig) -> None:
-        super().__init__()
-        self.inner = inner
-        self.register_buffer("columns", torch.as_tensor(mirror_columns(psto), dtype=torch.long))
-        self.register_buffer("signs", torch.from_numpy(PROPRIO_SIGNS.copy()))
-        self.register_buffer("command_signs", torch.tensor([1.0, -1.0]))
-        # What _WithDistribution hooks and reads, as the plain export module has them.
-        for name in ("mlp", "deterministic_output"):
-            if hasattr(inner, name):
-                setattr(self, name, getattr(inner, name))
-        self.input_names, self.output_names = inner.input_names, inner.output_names
-
-    def get_dummy_inputs(self) -> Any:
-        return self.inner.get_dummy_inputs()
-
-    @staticmethod
-    def plain_rows(both: torch.Tensor) -> torch.Tensor:
-        """The first N of 2N rows (the plain observations)."""
-        return both.reshape(2, -1, *both.shape[1:])[0]
-
-    def forward(self, obs: torch.Tensor, psto: torch.Tensor) -> torch.Tensor:
-        both = self.inner(
-            torch.cat([obs, obs * self.signs]), torch.cat([psto, psto.index_select(-1, self.columns)])
-        )
-        pair = both.reshape(2, -1, both.shape[-1])
-        return 0.5 * (pair[0] + pair[1] * self.command_signs)
-
-
-def _onnx_info(model: Any) -> dict[str, Any] | None:
-    """The psto_mj metadata of an ONNX model, or None."""
-    meta = {p.key: p.value for p in model.metadata_props}
-    return json.loads(meta[ONNX_METADATA_KEY]) if ONNX_METADATA_KEY in meta else None
-
-
-def _session(model: Any) -> Any:
-    """An ONNX Runtime session on one thread (batch-1 inference: more threads only synchronise)."""
-    import onnxruntime as ort
-
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = 1
-    opts.inter_op_num_threads = 1
-    return ort.InferenceSession(model.SerializeToString(), opts, providers=["CPUExecutionProvider"])
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -30,7 +30,7 @@ import numpy as np
 
 from psto_mj.cli import fail
 from psto_mj.policies.compat import PolicyLoadError
-from psto_mj.policies.learned import read_checkpoint
+from psto_mj.policies.policy_files import read_checkpoint
 
 COLUMNS = (
     "lineage",

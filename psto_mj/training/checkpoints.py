@@ -15,12 +15,8 @@ from typing import Any
 
 import torch
 
-from psto_mj.policies.learned import (
-    ACTOR_KEYS,
-    CHECKPOINT_FORMAT,
-    PolicyLoadError,
-    read_checkpoint,
-)
+from psto_mj.policies.compat import PolicyLoadError
+from psto_mj.policies.policy_files import ACTOR_KEYS, CHECKPOINT_FORMAT, read_checkpoint
 from psto_mj.tasks.config import TaskConfig, config_to_dict
 from psto_mj.training.config import BEFORE_OPTION, TrainConfig, config_from_checkpoint
 from psto_mj.training.curriculum import Curriculum

@@ -15,16 +15,16 @@ from typing import Any
 
 from psto_mj.cli import parse_assignments
 from psto_mj.evaluation.parallel import BACKENDS, Backend
-from psto_mj.policies.learned import (
+from psto_mj.policies.architectures import (
     DEFAULT_ACTOR_CFG,
     DEFAULT_BASELINE_CFGS,
     DEFAULT_TEACHER_CFG,
     actor_head,
     actor_kind,
     actor_obs_groups,
-    demonstrator_provenance,
     rsl_actor_cfg,
 )
+from psto_mj.policies.policy_files import demonstrator_provenance
 from psto_mj.tasks.config import TaskConfig, apply_overrides
 from psto_mj.training.curriculum import DEFAULT_STAGES, Curriculum, Stage
 from psto_mj.validation import check_bool, check_choice, check_int, check_real, fail

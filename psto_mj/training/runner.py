@@ -31,13 +31,10 @@ import torch
 from rsl_rl.algorithms import PPO, SAC, Distillation
 from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
+from psto_mj.policies.architectures import observation_example
 from psto_mj.policies.compat import library_mismatch, raised_in
-from psto_mj.policies.learned import (
-    LearnedPolicy,
-    demonstrator_provenance,
-    observation_example,
-    save_checkpoint,
-)
+from psto_mj.policies.learned import LearnedPolicy
+from psto_mj.policies.policy_files import demonstrator_provenance, save_checkpoint
 from psto_mj.tasks.config import TaskConfig, apply_overrides, config_to_dict
 from psto_mj.training.checkpoints import (
     load_actor_weights,

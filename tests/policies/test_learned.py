@@ -165,10 +165,10 @@ def test_the_shipped_onnx_sibling_is_the_export_of_the_shipped_checkpoint():
 
     import onnx
 
-    from psto_mj.policies.learned import _onnx_info
+    from psto_mj.policies.onnx_graphs import onnx_info
 
     pt = shipped_policy_path()
-    info = _onnx_info(onnx.load(str(pt.with_suffix(".onnx"))))
+    info = onnx_info(onnx.load(str(pt.with_suffix(".onnx"))))
     assert info["source_sha256"] == hashlib.sha256(pt.read_bytes()).hexdigest()
 
 
@@ -212,7 +212,7 @@ def test_a_policy_trained_behind_the_guard_flies_behind_it_from_pt_and_onnx(tmp_
 
 
 def test_demonstrator_provenance_names_what_the_warm_start_cloned():
-    from psto_mj.policies.learned import demonstrator_provenance
+    from psto_mj.policies.policy_files import demonstrator_provenance
 
     run = {"bc_episodes": 300, "bc_controller": "pincer@p.json", "bc_dagger": 4, "init_actor": ""}
     assert demonstrator_provenance(run) == {"controller": "pincer@p.json", "dagger_rounds": 4}
