@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from psto_mj.policies.base import Controller
+from psto_mj.policies.base import RUNTIMES, Controller
 from psto_mj.policies.heuristics import HEURISTICS, is_heuristic, make_heuristic
 
 LEARNED_NAME = "psto"
@@ -87,14 +87,18 @@ def controller_help() -> str:
     )
 
 
-def make_controller(name: str | Path) -> Controller:
+def make_controller(name: str | Path, runtime: str = "torch") -> Controller:
     """A controller by name (``apf``, ``angelani``, ``janosov``, ``hover``, ``psto``, ``psto-full``,
     ``psto-1v1``, ``reactive``, ``velocity``, ``separated``, ``open``, ``teacher``, ``teacher-onboard``) or a
     policy path.
 
     A controller that needs a task of its own carries it as ``task_overrides`` (TaskConfig
     overrides): ``psto-1v1`` has :data:`SOLO_TASK`, one pursuer whatever the team size asked for.
+    ``runtime`` (:data:`~psto_mj.policies.base.RUNTIMES`): what a learned controller acts through,
+    torch or ONNX Runtime (``LearnedPolicy(runtime=...)``); heuristics ignore it.
     """
+    if runtime not in RUNTIMES:
+        raise ValueError(f"runtime must be one of {', '.join(RUNTIMES)}, got {runtime!r}")
     if ENSEMBLE_SEPARATOR in str(name):
         from psto_mj.policies.ensemble import Averaged
 
@@ -102,39 +106,39 @@ def make_controller(name: str | Path) -> Controller:
         if not all(parts):
             sep = ENSEMBLE_SEPARATOR
             raise ValueError(f"{name}: an ensemble is A{sep}B[{sep}...], with no empty part")
-        return Averaged([make_controller(p) for p in parts])
+        return Averaged([make_controller(p, runtime) for p in parts])
     key = str(name)
     # One suffix at a time, the last first: PATH+full+sym reflects PATH+full.
     base, suffix = last_suffix(key, REFLECTION_SUFFIXES)
     if suffix:
-        return _reflection(base, suffix)
+        return _reflection(base, suffix, runtime)
     base, suffix = last_suffix(key, SPEED_SUFFIXES)
     if suffix:
         if last := next((x for x in REFLECTION_SUFFIXES if base.lower().endswith(x)), ""):
             inner = base[: -len(last)]
             raise ValueError(f"{key}: put {last} last ({inner}{suffix}{last})")
-        return _at_speed(base, suffix, SPEED_SUFFIXES[suffix])
+        return _at_speed(base, suffix, SPEED_SUFFIXES[suffix], runtime)
     if is_heuristic(key):
         return make_heuristic(key)
     from psto_mj.policies.learned import LearnedPolicy
 
     if key.lower() == LEARNED_NAME:
-        return LearnedPolicy()
+        return LearnedPolicy(runtime=runtime)
     if key.lower() == FULL_SPEED_NAME:
-        policy = _at_speed(LEARNED_NAME, FULL_SPEED_SUFFIX, True)
+        policy = _at_speed(LEARNED_NAME, FULL_SPEED_SUFFIX, True, runtime)
         policy.name = FULL_SPEED_NAME
         return policy
     if key.lower() == SOLO_NAME:
-        policy = LearnedPolicy()
+        policy = LearnedPolicy(runtime=runtime)
         policy.name = SOLO_NAME
         policy.task_overrides = {**policy.task_overrides, **SOLO_TASK}
         return policy
     if key.lower() in BASELINE_NAMES:
-        policy = LearnedPolicy(shipped=key.lower())
+        policy = LearnedPolicy(shipped=key.lower(), runtime=runtime)
         policy.name = key.lower()
         return policy
     if key.lower() in (TEACHER_NAME, ONBOARD_TEACHER_NAME):
-        policy = LearnedPolicy(shipped=TEACHER_NAME)
+        policy = LearnedPolicy(shipped=TEACHER_NAME, runtime=runtime)
         policy.name = TEACHER_NAME
         if key.lower() == ONBOARD_TEACHER_NAME:
             from psto_mj.policies.teacher import OnboardTeacher
@@ -145,7 +149,7 @@ def make_controller(name: str | Path) -> Controller:
     if path.suffix.lower() in (".pt", ".onnx") or path.exists():
         if not path.is_file():
             raise FileNotFoundError(f"policy file {path} does not exist")
-        policy = LearnedPolicy(path)
+        policy = LearnedPolicy(path, runtime=runtime)
         policy.name = path.stem
         return policy
     raise ValueError(
@@ -154,12 +158,12 @@ def make_controller(name: str | Path) -> Controller:
     )
 
 
-def _at_speed(key: str, suffix: str, full: bool) -> Controller:
+def _at_speed(key: str, suffix: str, full: bool, runtime: str) -> Controller:
     """The learned controller ``key`` flying every command at the speed limit (``full``) or its
     mean command as it is."""
     from psto_mj.policies.learned import LearnedPolicy
 
-    policy = make_controller(key)
+    policy = make_controller(key, runtime)
     if not isinstance(policy, LearnedPolicy):
         raise ValueError(
             f"{key}{suffix}: {suffix} applies to a learned policy (psto, teacher, the "
@@ -170,12 +174,12 @@ def _at_speed(key: str, suffix: str, full: bool) -> Controller:
     return policy
 
 
-def _reflection(key: str, suffix: str) -> Controller:
+def _reflection(key: str, suffix: str, runtime: str) -> Controller:
     """The PSTO policy ``key`` averaged with its left-right reflection (``+sym``) or alone
     (``+plain``)."""
     from psto_mj.policies.learned import LearnedPolicy
 
-    policy = make_controller(key)
+    policy = make_controller(key, runtime)
     if not isinstance(policy, LearnedPolicy):
         raise ValueError(
             f"{key}{suffix}: {suffix} applies to a PSTO policy (psto or a .pt / .onnx file of one), "
@@ -189,6 +193,7 @@ def _reflection(key: str, suffix: str) -> Controller:
 __all__ = [
     "BASELINE_NAMES",
     "ENSEMBLE_SEPARATOR",
+    "RUNTIMES",
     "Controller",
     "controller_help",
     "controller_names",

@@ -20,6 +20,9 @@ from psto_mj.perception.psto import PSTOConfig
 from psto_mj.tasks.config import TaskConfig
 from psto_mj.tasks.kernels import GLOBAL_STATE_SLICES
 
+RUNTIMES = ("torch", "onnx")
+"""What a learned controller acts through: torch, or ONNX Runtime (one thread; about 4x faster a
+call at batch 1 on a CPU, and what a drone runs)."""
 GROUP_KEYS = {"psto": "psto", "proprio": "proprio", "critic": "global_state", "intent": "intent"}
 """Observation groups (training's names, what a learned actor reads) -> the task's observation
 keys: the critic's group is ``global_state``."""

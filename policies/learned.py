@@ -33,7 +33,7 @@ from psto_mj.policies.architectures import (
     actor_obs_groups,
     build_actor,
 )
-from psto_mj.policies.base import GROUP_KEYS, Controller
+from psto_mj.policies.base import GROUP_KEYS, RUNTIMES, Controller
 from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError
 from psto_mj.policies.onnx_graphs import export_model, file_sha256, onnx_info, session
 from psto_mj.policies.policy_files import (
@@ -51,7 +51,6 @@ from psto_mj.policies.policy_files import (
 
 REFLECTABLE_GROUPS = ("psto", "proprio")
 """The observation groups whose reflection is known; an actor reading others cannot be reflected."""
-RUNTIMES = ("torch", "onnx")
 
 
 # The policy-file and architecture names users import from here as well (docs/public_api.md).

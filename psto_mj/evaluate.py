@@ -100,7 +100,7 @@ def _apply_table(parser: argparse.ArgumentParser, args: argparse.Namespace) -> N
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``python -m psto_mj.evaluate`` argument parser."""
-    from psto_mj.policies import controller_help
+    from psto_mj.policies import RUNTIMES, controller_help
     from psto_mj.tasks.config import EVADER_SPEED_RANGE, MAX_OBSTACLES, MAX_PURSUERS
 
     p = argparse.ArgumentParser(
@@ -153,6 +153,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="onboard: every controller on its own sensing; paper: heuristics on exact states and "
         "the true obstacle boxes, as classical heuristics are usually evaluated (default: %(default)s)",
     )
+    p.add_argument(
+        "--runtime",
+        choices=RUNTIMES,
+        default="torch",
+        help="what the learned controllers act through: torch, or ONNX Runtime (one thread; the "
+        "same network to float rounding, about 1.4x faster a psto grid on 2 workers; a policy "
+        "file uses its .onnx sibling when exported from it, else exports itself in memory) "
+        "(default: %(default)s)",
+    )
     p.add_argument("--out", type=Path, metavar="DIR", help="output directory (required)")
     p.add_argument("--compare", action="store_true", help="all controllers side by side in one table")
     p.add_argument("--seed", type=int, default=0, help="base seed of the episode layouts, >= 0 (default: 0)")
@@ -191,10 +200,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _controller_specs(
-    parser: argparse.ArgumentParser, values: list[str], protocol: str = "onboard"
+    parser: argparse.ArgumentParser, values: list[str], protocol: str = "onboard", runtime: str = "torch"
 ) -> list[ControllerSpec]:
     """Build each controller once here, so that a bad name or file fails before any episode runs;
-    ``protocol`` ``paper`` switches the heuristics' perception off (:data:`PROTOCOLS`)."""
+    ``protocol`` ``paper`` switches the heuristics' perception off (:data:`PROTOCOLS`); ``runtime``:
+    what the learned ones act through."""
     from psto_mj.policies import ENSEMBLE_SEPARATOR, controller_names, make_controller
     from psto_mj.policies.base import flight_task
 
@@ -205,7 +215,7 @@ def _controller_specs(
     specs: list[ControllerSpec] = []
     for name in names:
         try:
-            ctrl = make_controller(name)
+            ctrl = make_controller(name, runtime)
         except (ValueError, OSError, KeyError) as err:  # PolicyLoadError is a ValueError
             fail(parser, f"--controller {name}: {err}")
         # An ensemble (A&B) is named and resolved member by member.
@@ -222,7 +232,7 @@ def _controller_specs(
         if protocol == "paper" and not learned:
             own = {"perception": False, **ctrl.task_overrides}
         column = paper_column(base, learned, getattr(ctrl, "kind", None))
-        specs.append(ControllerSpec(label, source, column, json.dumps(own)))
+        specs.append(ControllerSpec(label, source, column, json.dumps(own), runtime if learned else "torch"))
     return specs
 
 
@@ -354,7 +364,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.episode_steps is not None:
         overrides["episode_steps"] = args.episode_steps
     conds = _conditions(parser, args, overrides)
-    specs = _controller_specs(parser, args.controller, args.protocol)
+    specs = _controller_specs(parser, args.controller, args.protocol, args.runtime)
     if args.out is None:
         fail(parser, "--out: give the output directory, e.g. --out results/eval")
 

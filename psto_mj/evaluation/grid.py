@@ -47,6 +47,8 @@ class ControllerSpec:
     paper: str | None = None
     task_overrides: str = "{}"
     """TaskConfig overrides (JSON) the controller needs, e.g. the PSTO grid a policy was trained with."""
+    runtime: str = "torch"
+    """What a learned controller acts through (``make_controller(source, runtime)``): torch or onnx."""
 
     def reference(self, cond: Condition) -> tuple[float, float | None] | None:
         """The paper's (SR %, CT steps) for this controller in ``cond``; None where it has no such cell."""
@@ -96,7 +98,7 @@ class _Job:
 
 # Per process: a worker keeps what it built across the jobs it is sent.
 _ENVS = EnvCache(ENV_CACHE)
-_CONTROLLERS: dict[str, Any] = {}
+_CONTROLLERS: dict[tuple[str, str], Any] = {}
 
 
 def cell_config(spec: ControllerSpec, cond: Condition, overrides: dict[str, Any]) -> Any:
@@ -116,9 +118,10 @@ def _run_job(job: _Job) -> list[EpisodeRecord]:
         return make_env(config=cell_config(spec, cond, json.loads(job.overrides)), seed=0)
 
     env = _ENVS.get((cond, job.overrides, spec.task_overrides), build)
-    if spec.source not in _CONTROLLERS:
-        _CONTROLLERS[spec.source] = make_controller(spec.source)
-    controller = _CONTROLLERS[spec.source]
+    key = (spec.source, spec.runtime)
+    if key not in _CONTROLLERS:
+        _CONTROLLERS[key] = make_controller(spec.source, spec.runtime)
+    controller = _CONTROLLERS[key]
     out = []
     for ep in job.episodes:
         seed = episode_seed(cond, ep, job.base_seed)

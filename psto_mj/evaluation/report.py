@@ -143,11 +143,15 @@ def _workers(run: dict[str, Any]) -> str:
     return f"{workers} (ray)"
 
 
+_RUNTIME_NOTES = {"torch": "", "onnx": " (on ONNX Runtime)"}
+"""How the settings table marks what a learned controller acted through (torch: unmarked)."""
+
+
 def _settings(run: dict[str, Any], specs: Sequence[ControllerSpec], conds: Sequence[Condition]) -> list[str]:
     """The table of the run's settings."""
     steps, wall = run["episode_steps"], run["wall_s"]
     settings = [
-        ("controllers", "; ".join(f"{s.label} = `{s.source}`" for s in specs)),
+        ("controllers", "; ".join(f"{s.label} = `{s.source}`{_RUNTIME_NOTES[s.runtime]}" for s in specs)),
         ("evader speeds (m/s)", ", ".join(map(_speed, sorted({c.speed for c in conds})))),
         ("obstacles", ", ".join(str(v) for v in sorted({c.obstacles for c in conds}))),
         ("team sizes", ", ".join(str(v) for v in sorted({c.team_size for c in conds}))),
@@ -317,6 +321,7 @@ def run_metadata(
         "controllers": [
             {"label": s.label, "source": s.source, "paper": s.paper}
             | ({"task_overrides": json.loads(s.task_overrides)} if s.task_overrides != "{}" else {})
+            | ({"runtime": s.runtime} if s.runtime != "torch" else {})
             for s in specs
         ],
         "conditions": [dataclasses.astuple(c) for c in conds],
@@ -361,7 +366,13 @@ def read_run(
 def run_specs(run: dict[str, Any]) -> list[ControllerSpec]:
     """The controllers of a ``run.json``."""
     return [
-        ControllerSpec(s["label"], s["source"], s["paper"], json.dumps(s.get("task_overrides", {})))
+        ControllerSpec(
+            s["label"],
+            s["source"],
+            s["paper"],
+            json.dumps(s.get("task_overrides", {})),
+            s.get("runtime", "torch"),
+        )
         for s in run["controllers"]
     ]
 

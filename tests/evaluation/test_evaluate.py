@@ -331,6 +331,49 @@ def test_paper_protocol_gives_heuristics_exact_states_and_leaves_learned_policie
     assert "heuristics on exact states" in (paper / "report.md").read_text()
 
 
+def test_runtime_onnx_flies_the_learned_controllers_on_onnx_runtime(
+    tmp_path: Path, tiny_policies: tuple[Path, Path], monkeypatch
+) -> None:
+    """``--runtime onnx``: a learned controller acts through ONNX Runtime (run.json and the report
+    say so, ``--rebuild`` reads it back), a heuristic as before; the episodes are those of the torch
+    run, the commands being the same to float rounding."""
+    pt = str(tiny_policies[1])
+    cells = ["--speeds", "0.8", "--obstacles", "3", "--episodes", "3", "--workers", "1", *SHORT]
+    import psto_mj.policies as policies
+
+    built, make = [], policies.make_controller
+
+    def spy(name: str, runtime: str = "torch"):
+        controller = make(name, runtime)
+        built.append((name, runtime, getattr(controller, "_session", None) is not None))
+        return controller
+
+    monkeypatch.setattr(policies, "make_controller", spy)
+    torch_run = _run(tmp_path, "torch", "--controller", f"apf,{pt}", *cells)
+    onnx_run = _run(tmp_path, "onnx", "--controller", f"apf,{pt}", "--runtime", "onnx", *cells)
+    source = str(Path(pt).resolve())
+    # What each episode job built (one worker: in this process): on ONNX Runtime or not.
+    assert (source, "onnx", True) in built and (source, "torch", False) in built
+
+    def rows(out: Path) -> list[tuple]:
+        lines = (out / "episodes.jsonl").read_text().splitlines()
+        return [
+            (r["controller"], r["seed"], r["outcome"], r["steps"], r["episode_return"])
+            for r in map(json.loads, lines)
+        ]
+
+    for a, b in zip(rows(torch_run), rows(onnx_run), strict=True):
+        assert a[:4] == b[:4] and a[4] == pytest.approx(b[4], abs=1e-3)
+    run = json.loads((onnx_run / "run.json").read_text())
+    assert [c.get("runtime") for c in run["controllers"]] == [None, "onnx"]
+    assert f"tiny = `{source}` (on ONNX Runtime)" in (onnx_run / "report.md").read_text()
+    assert "ONNX Runtime" not in (torch_run / "report.md").read_text()
+    main(["--rebuild", str(onnx_run), "--out", str(tmp_path / "rebuilt"), "--quiet"])
+    assert "(on ONNX Runtime)" in (tmp_path / "rebuilt" / "report.md").read_text()
+    with pytest.raises(SystemExit):
+        main(["--controller", "apf", "--runtime", "tensorrt", *cells, "--out", str(tmp_path / "bad")])
+
+
 def test_the_1v1_ablation_flies_the_shipped_policy_alone_in_the_same_layouts(tmp_path: Path) -> None:
     """``psto-1v1`` = the shipped policy in a one-pursuer task, on the condition's episode seeds:
     its episode equals one run by hand, its row keeps the team size of the cell and the paper's

@@ -158,6 +158,22 @@ def test_onnx_runtime_acts_and_reports_the_beta_parameters_as_torch_does(shipped
     assert (a_torch >= 1).all() and (b_torch >= 1).all()  # softplus(raw) + 1
 
 
+def test_controllers_by_name_act_through_the_runtime_asked_for(shipped):
+    """``make_controller(name, runtime)`` (``psto_mj.evaluate --runtime``): the named learned
+    controllers on ONNX Runtime fly torch's commands; a heuristic ignores it; a bad one is refused."""
+    from psto_mj.policies import make_controller
+
+    psto, proprio = _inputs()
+    for name in ("psto", "psto+plain", "psto+mean+sym"):
+        fast, slow = make_controller(name, "onnx"), make_controller(name)
+        assert fast._session is not None and slow._session is None and fast.name == slow.name
+        assert (fast.symmetric, fast.full_speed) == (slow.symmetric, slow.full_speed)
+        np.testing.assert_allclose(fast.act_arrays(psto, proprio), slow.act_arrays(psto, proprio), atol=1e-5)
+    assert make_controller("apf", "onnx").name == "apf"
+    with pytest.raises(ValueError, match="runtime must be one of torch, onnx, got 'tensorrt'"):
+        make_controller("psto", "tensorrt")
+
+
 def test_the_shipped_onnx_sibling_is_the_export_of_the_shipped_checkpoint():
     """When the shipped checkpoint changes, re-export: python -m psto_mj.policies.learned
     psto_mj/data/psto_policy.pt psto_mj/data/psto_policy.onnx."""
