@@ -49,7 +49,7 @@ _MOVED = {
     "make_config": "psto_mj.training.config",
     "parse_settings": "psto_mj.training.config",
     "load_checkpoint": "psto_mj.training.checkpoints",
-    "PursuitPPO": "psto_mj.training.runner",
+    "PursuitPPO": "psto_mj.training.algorithms",
     "PursuitRunner": "psto_mj.training.runner",
     "TrainingRun": "psto_mj.training.runner",
     "train": "psto_mj.training.runner",

@@ -31,10 +31,10 @@ from psto_mj.validation import check_bool, check_choice, check_int, check_real, 
 
 SCHEDULES = ("adaptive", "fixed")
 ALGORITHMS = ("ppo", "distillation", "sac")
-PPO_CLASS = "psto_mj.training.runner:PursuitPPO"
+PPO_CLASS = "psto_mj.training.algorithms:PursuitPPO"
 """rsl-rl builds the algorithm from this ``module:class`` path."""
-DISTILLATION_CLASS = "psto_mj.training.runner:PursuitDistillation"
-SAC_CLASS = "psto_mj.training.runner:PursuitSAC"
+DISTILLATION_CLASS = "psto_mj.training.algorithms:PursuitDistillation"
+SAC_CLASS = "psto_mj.training.algorithms:PursuitSAC"
 
 
 @dataclass(frozen=True)

@@ -1,11 +1,12 @@
-"""A training run on rsl-rl: the PPO, SAC, distillation and runner subclasses, :class:`TrainingRun`
-and :func:`train`.
+"""A training run on rsl-rl: the runner subclasses, :class:`TrainingRun` and :func:`train` (the
+algorithm subclasses are :mod:`psto_mj.training.algorithms`').
 
 The loop is rsl-rl's own ``OnPolicyRunner.learn`` (its ``OffPolicyRunner`` for SAC adds nothing
 to it, so :class:`PursuitRunner` serves both). :class:`PursuitRunner` writes psto_mj
 checkpoints (``latest.pt`` after every iteration, ``model_<N>.pt`` every ``save_interval``, both
-atomically), :class:`PursuitPPO` runs the rollout on one torch thread and the update on
-``learner_threads``, and rsl-rl's per-iteration callback writes progress.csv and the progress bar.
+atomically), :class:`~psto_mj.training.algorithms.PursuitPPO` runs the rollout on one torch
+thread and the update on ``learner_threads``, and rsl-rl's per-iteration callback writes
+progress.csv and the progress bar.
 
 Across GPUs (``torchrun``), rsl-rl runs its NCCL data-parallel PPO with one learner per GPU
 (``cuda:$LOCAL_RANK``); every rank simulates its own worlds with a seed offset by its rank,
@@ -28,7 +29,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from rsl_rl.algorithms import PPO, SAC, Distillation
+from rsl_rl.algorithms import SAC
 from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
 from psto_mj.policies.architectures import observation_example
@@ -36,6 +37,7 @@ from psto_mj.policies.compat import library_mismatch, raised_in
 from psto_mj.policies.learned import LearnedPolicy
 from psto_mj.policies.policy_files import demonstrator_provenance, save_checkpoint
 from psto_mj.tasks.config import TaskConfig, apply_overrides, config_to_dict
+from psto_mj.training.algorithms import PursuitPPO, PursuitSAC
 from psto_mj.training.checkpoints import (
     load_actor_weights,
     load_into,
@@ -48,110 +50,6 @@ from psto_mj.training.checkpoints import (
 from psto_mj.training.config import TrainConfig
 from psto_mj.training.progress import ProgressLog, plot_learning_curve, progress_row
 from psto_mj.training.threads import passive_openmp
-
-
-class _LearnerThreads:
-    """The thread policy of a shared 2-core machine, for rsl-rl algorithms (a mixin).
-
-    The rollout runs on one torch thread: batch inference of a few dozen rows is fastest there,
-    and OpenMP threads that spin while the simulation workers hold the cores cost 100x (measured).
-    The update gets ``learner_threads``. ``update_seconds`` is the last update's wall time.
-    """
-
-    def __init__(self, *args: Any, learner_threads: int = 1, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.learner_threads = max(1, int(learner_threads))
-        self.update_seconds = 0.0
-
-    def update(self) -> tuple[dict[str, float], dict[str, float]]:
-        t0 = time.perf_counter()
-        torch.set_num_threads(self.learner_threads)
-        try:
-            return super().update()
-        finally:
-            torch.set_num_threads(1)
-            self.update_seconds = time.perf_counter() - t0
-
-
-class PursuitPPO(_LearnerThreads, PPO):
-    """rsl-rl's PPO with the thread policy of :class:`_LearnerThreads`; while ``freeze_actor``
-    is set, an update trains the critic alone (the actor's parameters get no gradient, so the
-    optimiser leaves them as they are)."""
-
-    freeze_actor = False
-    anchor_rate = 0.0
-
-    def update(self) -> tuple[dict[str, float], dict[str, float]]:
-        if not self.freeze_actor:
-            return super().update()
-        self.actor.requires_grad_(False)
-        try:
-            return super().update()
-        finally:
-            self.actor.requires_grad_(True)
-
-    def anchor_actor(self, weights: dict[str, torch.Tensor], rate: float) -> None:
-        """After every optimiser step, move each actor parameter ``rate`` of the way back to
-        ``weights`` (the actor's state dict it started from).
-
-        Decoupled from the loss like AdamW's weight decay, so PPO's objective and rsl-rl's loop
-        stay as they are; the actor can drift from the distilled weights by about
-        ``learning_rate / rate`` per parameter at most, however long the run.
-        """
-        pairs = []
-        for name, param in self.actor.named_parameters():
-            pairs.append((param, weights[name].detach().clone().to(param)))
-        self.anchor_rate = float(rate)
-
-        def pull(*_: Any) -> None:
-            with torch.no_grad():
-                for param, ref in pairs:
-                    param.lerp_(ref, self.anchor_rate)
-
-        self.optimizer.register_step_post_hook(pull)
-
-
-class PursuitSAC(_LearnerThreads, SAC):
-    """rsl-rl's SAC with the thread policy of :class:`_LearnerThreads`; while ``freeze_actor`` is
-    set, an update trains the critics (and the temperature) alone.
-
-    SAC's actor step switches the critics' gradients off and on itself, so the actor is held by
-    its optimiser's learning rate instead: Adam's step at rate 0 leaves every weight exactly as it
-    was.
-    """
-
-    freeze_actor = False
-
-    def update(self) -> tuple[dict[str, float], dict[str, float]]:
-        if not self.freeze_actor:
-            return super().update()
-        groups = self.actor_optimizer.param_groups
-        rates = [group["lr"] for group in groups]
-        for group in groups:
-            group["lr"] = 0.0
-        try:
-            return super().update()
-        finally:
-            for group, rate in zip(groups, rates):
-                group["lr"] = rate
-
-
-class PursuitDistillation(_LearnerThreads, Distillation):
-    """rsl-rl's DAgger distillation with the thread policy of :class:`_LearnerThreads`, whose
-    student acts on its mean action.
-
-    The behaviour loss fits the mean of the student's Beta head and leaves its concentration
-    free, so sampling from it (rsl-rl's default) adds noise that grows as training moves the
-    concentration: starting from the shipped policy, the stochastic student's success rate fell
-    from 1.0 to 0.59 in six iterations (measured). The evaluation acts on the mean too.
-    """
-
-    def act(self, obs: Any) -> torch.Tensor:
-        self.student(obs, stochastic_output=True)  # sets the distribution rsl-rl's statistics read
-        self.transition.actions = self.student.output_mean.detach()
-        self.transition.privileged_actions = self.teacher(obs).detach()
-        self.transition.observations = obs
-        return self.transition.actions
 
 
 class PursuitRunner(OnPolicyRunner):

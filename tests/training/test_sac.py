@@ -13,10 +13,11 @@ from tensordict import TensorDict
 
 from psto_mj.policies.learned import LearnedPolicy, PolicyLoadError, save_checkpoint
 from psto_mj.tasks.kernels import GLOBAL_STATE_DIM, GLOBAL_STATE_SLICES
+from psto_mj.training.algorithms import PursuitSAC
 from psto_mj.training.checkpoints import load_checkpoint, resume_config
 from psto_mj.training.config import make_config
 from psto_mj.training.curriculum import Curriculum, Stage
-from psto_mj.training.runner import PursuitSAC, TrainingRun
+from psto_mj.training.runner import TrainingRun
 from psto_mj.training.vecenv import PursuitVecEnv
 from psto_mj.training.warm_start import ROWS_FILE
 

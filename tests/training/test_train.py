@@ -190,7 +190,7 @@ def test_importing_the_command_line_leaves_the_environment_and_torch_alone():
         "import os, sys, psto_mj; before = dict(os.environ); import psto_mj.train as t; "
         "assert dict(os.environ) == before and 'torch' not in sys.modules; "
         "assert t.make_config('smoke').rsl_rl_cfg(0.8)['algorithm']['class_name'] == "
-        "'psto_mj.training.runner:PursuitPPO'"
+        "'psto_mj.training.algorithms:PursuitPPO'"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
