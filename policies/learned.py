@@ -9,7 +9,7 @@ architecture, the PSTO encoder configuration it was trained with and the trainin
 configuration (:mod:`psto_mj.policies.policy_files`); an ONNX export carries the same information
 in its metadata (:mod:`psto_mj.policies.onnx_graphs`). Both act with the Beta distribution's mean
 (deterministic), mapped to body-frame velocities in m/s. The architectures a checkpoint's
-``actor_cfg`` builds are :mod:`psto_mj.policies.architectures`' (also importable from here).
+``actor_cfg`` builds are :mod:`psto_mj.policies.architectures`'.
 """
 
 from __future__ import annotations
