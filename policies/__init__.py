@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from psto_mj.policies.base import RUNTIMES, Controller
+from psto_mj.policies.base import RUNTIMES, Controller, check_runtime
 from psto_mj.policies.heuristics import HEURISTICS, is_heuristic, make_heuristic
 
 LEARNED_NAME = "psto"
@@ -97,8 +97,7 @@ def make_controller(name: str | Path, runtime: str = "torch") -> Controller:
     ``runtime`` (:data:`~psto_mj.policies.base.RUNTIMES`): what a learned controller acts through,
     torch or ONNX Runtime (``LearnedPolicy(runtime=...)``); heuristics ignore it.
     """
-    if runtime not in RUNTIMES:
-        raise ValueError(f"runtime must be one of {', '.join(RUNTIMES)}, got {runtime!r}")
+    check_runtime(runtime)  # heuristics never reach LearnedPolicy's own check
     if ENSEMBLE_SEPARATOR in str(name):
         from psto_mj.policies.ensemble import Averaged
 

@@ -23,6 +23,14 @@ from psto_mj.tasks.kernels import GLOBAL_STATE_SLICES
 RUNTIMES = ("torch", "onnx")
 """What a learned controller acts through: torch, or ONNX Runtime (one thread; about 4x faster a
 call at batch 1 on a CPU, and what a drone runs)."""
+
+
+def check_runtime(runtime: str) -> None:
+    """Raise ``ValueError`` unless ``runtime`` is one of :data:`RUNTIMES`."""
+    if runtime not in RUNTIMES:
+        raise ValueError(f"runtime must be one of {', '.join(RUNTIMES)}, got {runtime!r}")
+
+
 GROUP_KEYS = {"psto": "psto", "proprio": "proprio", "critic": "global_state", "intent": "intent"}
 """Observation groups (training's names, what a learned actor reads) -> the task's observation
 keys: the critic's group is ``global_state``."""

@@ -24,7 +24,7 @@ import torch
 
 from psto_mj.control.controllers import at_speed_limit, clip_speed
 from psto_mj.perception.psto import PSTOConfig
-from psto_mj.perception.reflection import reflect_commands, reflect_proprio, reflect_psto
+from psto_mj.perception.reflection import plain_rows, reflect_commands, reflect_proprio, reflect_psto
 from psto_mj.policies.architectures import (
     DEFAULT_ACTOR_CFG,
     DEFAULT_BASELINE_CFGS,
@@ -33,7 +33,7 @@ from psto_mj.policies.architectures import (
     actor_obs_groups,
     build_actor,
 )
-from psto_mj.policies.base import GROUP_KEYS, RUNTIMES, Controller
+from psto_mj.policies.base import GROUP_KEYS, Controller, check_runtime
 from psto_mj.policies.compat import LibraryMismatchError, PolicyLoadError
 from psto_mj.policies.onnx_graphs import export_model, file_sha256, onnx_info, session
 from psto_mj.policies.policy_files import (
@@ -103,8 +103,7 @@ class LearnedPolicy(Controller):
         full_speed: bool | None = None,
         symmetric: bool | None = None,
     ) -> None:
-        if runtime not in RUNTIMES:
-            raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
+        check_runtime(runtime)
         self.path = Path(path) if path is not None else shipped_policy_path(shipped)
         if not self.path.is_file():
             preset = "default" if shipped == "psto" else shipped
@@ -307,7 +306,7 @@ class LearnedPolicy(Controller):
             }
         )
         if self.last_distribution is not None:
-            self.last_distribution = self.last_distribution[:n]  # the plain rows', as a graph's
+            self.last_distribution = plain_rows(self.last_distribution)  # as a graph's
         return 0.5 * (both[:n] + reflect_commands(both[n:]))
 
     def _forward(self, arrays: dict[str, np.ndarray]) -> np.ndarray:

@@ -17,7 +17,7 @@ from typing import Any
 import torch
 
 from psto_mj.perception.psto import PSTOConfig
-from psto_mj.perception.reflection import PROPRIO_SIGNS, mirror_columns
+from psto_mj.perception.reflection import PROPRIO_SIGNS, mirror_columns, plain_rows
 
 ONNX_METADATA_KEY = "psto_mj"
 
@@ -101,10 +101,7 @@ class ReflectionAverage(torch.nn.Module):
     def get_dummy_inputs(self) -> Any:
         return self.inner.get_dummy_inputs()
 
-    @staticmethod
-    def plain_rows(both: torch.Tensor) -> torch.Tensor:
-        """The first N of 2N rows (the plain observations)."""
-        return both.reshape(2, -1, *both.shape[1:])[0]
+    plain_rows = staticmethod(plain_rows)  # what WithDistribution keeps of the 2N rows' outputs
 
     def forward(self, obs: torch.Tensor, psto: torch.Tensor) -> torch.Tensor:
         both = self.inner(

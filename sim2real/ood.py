@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from psto_mj.perception.reflection import plain_rows
+
 __all__ = [
     "KAPPA_SATURATED",
     "REFERENCE",
@@ -125,7 +127,7 @@ class BetaProbe:
         raw = np.asarray(raw, np.float64)
         self._raw = None
         if self._policy is None and getattr(self._source, "symmetric", False):
-            raw = raw[: len(raw) // 2]  # the hook saw [plain rows; reflected rows]
+            raw = plain_rows(raw)  # the hook saw [plain rows; reflected rows]
         # softplus(x) + 1 as torch computes it (x itself above its threshold of 20), in numpy: a
         # frame's two tiny tensors are not worth torch's dispatch.
         params = np.where(raw > 20.0, raw, np.log1p(np.exp(np.minimum(raw, 20.0)))) + 1.0

@@ -19,11 +19,13 @@ approximately, and the average of a policy and its reflection is exactly left-ri
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from psto_mj.perception.psto import PSTOConfig
 
-__all__ = ["mirror_columns", "reflect_commands", "reflect_proprio", "reflect_psto"]
+__all__ = ["mirror_columns", "plain_rows", "reflect_commands", "reflect_proprio", "reflect_psto"]
 
 PROPRIO_SIGNS = np.array([1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1], dtype=np.float32)
 """Per-entry sign of the reflection of the 12-d proprioceptive vector: quaternion (w, x, y, z),
@@ -64,3 +66,9 @@ def reflect_commands(commands: np.ndarray) -> np.ndarray:
     if commands.shape[-1:] != (2,):
         raise ValueError(f"planar commands have 2 entries, got shape {commands.shape}")
     return commands * np.array([1, -1], dtype=commands.dtype)
+
+
+def plain_rows(both: Any) -> Any:
+    """The first N of 2N rows a reflection average stacks as [plain rows; reflected rows] (numpy
+    or torch): a reshape, not a slice by length, so that an ONNX trace keeps the batch dynamic."""
+    return both.reshape(2, -1, *both.shape[1:])[0]
