@@ -1,8 +1,9 @@
 """Learning by the hour: ``python -m psto_mj.hours --help``.
 
 Evaluates the checkpoints of one or more training lineages on a fixed selection set (episodes
-seeded apart from the evaluation's, by default ``--seed 1``) and plots capture rate against the
-wall-clock hours each checkpoint cost on the machine that trained it. A checkpoint's own
+seeded apart from the evaluation's, by default ``--seed 1``) and plots capture rate, and the
+capture time of the captures beside the paper's, against the wall-clock hours each checkpoint
+cost on the machine that trained it. A checkpoint's own
 ``wall_time`` counts its run from the start (resumed runs carry it on); ``--after`` adds what a
 lineage was built on (a distilled student: its teacher and the policy it started from).
 
@@ -29,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from psto_mj.cli import fail
+from psto_mj.evaluation.paper import CT_TOLERANCE, paper_value
 from psto_mj.policies.compat import PolicyLoadError
 from psto_mj.policies.policy_files import read_checkpoint
 
@@ -108,8 +110,18 @@ def read_rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+def _number(text: str) -> float:
+    """A CSV cell as a float; an empty cell (no capture, so no capture time) is NaN."""
+    try:
+        return float(text)
+    except ValueError:
+        return float("nan")
+
+
 def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
-    """Capture rate (95 % CI bars) against training hours: a panel per condition, a line per lineage."""
+    """Training hours against capture rate (95 % CI bars, top row) and capture time (bottom row,
+    with the paper's PSTO figure and the band within
+    :data:`~psto_mj.evaluation.paper.CT_TOLERANCE` of it): a column per condition, a line per lineage."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -117,8 +129,11 @@ def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
 
     conds = sorted({(float(r["speed"]), int(r["obstacles"])) for r in rows})
     lineages = list(dict.fromkeys(r["lineage"] for r in rows))
-    fig, axes = plt.subplots(1, len(conds), figsize=(4.6 * len(conds), 3.6), squeeze=False, sharey=True)
-    for ax, (speed, obst) in zip(axes[0], conds, strict=True):
+    fig, axes = plt.subplots(
+        2, len(conds), figsize=(4.6 * len(conds), 6.6), squeeze=False, sharey="row", sharex="col"
+    )
+    for col, (speed, obst) in enumerate(conds):
+        rate_ax, time_ax = axes[0][col], axes[1][col]
         for i, name in enumerate(lineages):
             sel = [
                 r
@@ -130,14 +145,24 @@ def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
             y = 100 * np.array([float(r["success_rate"]) for r in sel])
             lo = 100 * np.array([float(r["sr_ci_low"]) for r in sel])
             hi = 100 * np.array([float(r["sr_ci_high"]) for r in sel])
+            ct = np.array([_number(r["capture_time_mean"]) for r in sel])
             # Past ten lineages the colours repeat: the markers and lines tell them apart.
             style = {"color": f"C{i % 10}", "marker": "os^"[i // 10 % 3], "ls": ("-", "--", ":")[i // 10 % 3]}
-            ax.errorbar(x, y, yerr=[y - lo, hi - y], ms=4, capsize=2, label=name, **style)
-        ax.set_title(f"evader {speed:g} m/s, {obst} obstacles (2 vs 1)")
-        ax.set_xlabel("training wall-clock (h, this machine)")
-        ax.set_ylim(0, 102)
-        ax.grid(alpha=0.3)
+            rate_ax.errorbar(x, y, yerr=[y - lo, hi - y], ms=4, capsize=2, label=name, **style)
+            time_ax.plot(x, ct, ms=4, **style)
+        paper = paper_value("PSTO", speed, obst, 2)
+        if paper is not None and paper[1] is not None:
+            time_ax.axhline(paper[1], color="k", lw=1, ls="--", label="the paper's PSTO")
+            band = ((1 - CT_TOLERANCE) * paper[1], (1 + CT_TOLERANCE) * paper[1])
+            time_ax.axhspan(*band, color="k", alpha=0.08, label=f"within {CT_TOLERANCE:.0%} of it")
+            time_ax.legend(loc="upper right", fontsize=7)
+        rate_ax.set_title(f"evader {speed:g} m/s, {obst} obstacles (2 vs 1)")
+        rate_ax.set_ylim(0, 102)
+        time_ax.set_xlabel("training wall-clock (h, this machine)")
+        for ax in (rate_ax, time_ax):
+            ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("capture rate on the selection set (%)")
+    axes[1][0].set_ylabel("capture time of the captures (steps)")
     # Below the panels, not inside one: any corner of a panel hides some lineage's points.
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.tight_layout()

@@ -33,7 +33,13 @@ from collections import defaultdict
 from pathlib import Path
 
 from psto_mj.evaluation.grid import Condition
-from psto_mj.evaluation.paper import BASELINE_COLUMNS, CONTROLLER_COLUMNS, paper_column, paper_value
+from psto_mj.evaluation.paper import (
+    BASELINE_COLUMNS,
+    CONTROLLER_COLUMNS,
+    ct_matches,
+    paper_column,
+    paper_value,
+)
 from psto_mj.evaluation.report import read_csv
 from psto_mj.policies import SOLO_NAME
 
@@ -196,12 +202,7 @@ def targets_table(runs: list[tuple[str, Path]]) -> str:
             sr, ct = 100 * m.success_rate, m.capture_time_mean
             values += [f"{sr:.1f}", "-" if math.isnan(ct) else f"{ct:.1f}"]
             met[label][0] += sr >= target_sr(c)
-            met[label][1] += (
-                paper is not None
-                and paper[1] is not None
-                and not math.isnan(ct)
-                and abs(ct / paper[1] - 1) <= 0.15
-            )
+            met[label][1] += paper is not None and ct_matches(ct, paper[1])
             met[label][2] += 1
         values += (
             ["-", "-"]

@@ -91,3 +91,13 @@ def test_a_real_checkpoint_is_evaluated_on_the_selection_seed(tmp_path):
     rows = hours.evaluate_checkpoint(ck, "0.6", "0", 1, 1, 1)
     assert len(rows) == 1 and rows[0]["episodes"] == "1" and rows[0]["speed"] == "0.6"
     assert 0.0 <= float(rows[0]["success_rate"]) <= 1.0
+
+
+def test_the_plot_draws_capture_times_and_skips_conditions_without_captures(tmp_path):
+    base = {"lineage": "a", "obstacles": "3", "sr_ci_low": "0.0", "sr_ci_high": "0.5"}
+    rows = [
+        {**base, "hours": "0.5", "speed": "1.4", "success_rate": "0.0", "capture_time_mean": ""},
+        {**base, "hours": "1.0", "speed": "1.4", "success_rate": "0.4", "capture_time_mean": "150.0"},
+        {**base, "hours": "1.0", "speed": "0.6", "success_rate": "0.4", "capture_time_mean": "nan"},
+    ]
+    assert hours.plot_hours(rows, tmp_path).stat().st_size > 10_000  # 0.6 m/s: no paper figure either

@@ -310,3 +310,31 @@ def test_readme_targets_tables_are_the_committed_results(runs, cells):
         "README.md / docs/results_log.md out of date: paste "
         f"`python scripts/readme_tables.py targets {' '.join(runs)}`"
     )
+
+
+def test_readme_reading_of_the_hours_plots_capture_times_is_hours_csv():
+    """The README's figures for the hours plot's lower row: at 1.4 m/s every point inside 15 % of
+    the paper's capture time catches 50 % or less, the six that catch 87.5 % or more take
+    148-187 steps (17-48 % over), and at 1.0 m/s 23 of 26 points are inside."""
+    import csv
+    import math
+
+    from psto_mj.evaluation.paper import ct_matches, paper_value
+
+    with open(ROOT / "docs/hours/hours.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["obstacles"] == "3"]
+    points: dict[str, list[tuple[float, float]]] = {"1.0": [], "1.4": []}
+    for r in rows:
+        points[r["speed"]].append((float(r["success_rate"]), float(r["capture_time_mean"])))
+    paper = {speed: paper_value("PSTO", float(speed), 3, 2)[1] for speed in points}
+    inside = {s: [(sr, ct) for sr, ct in p if ct_matches(ct, paper[s])] for s, p in points.items()}
+    assert max(sr for sr, _ in inside["1.4"]) == 0.5
+    high = sorted(ct for sr, ct in points["1.4"] if sr >= 0.875)
+    assert len(high) == 6 and (round(high[0]), round(high[-1])) == (148, 187)
+    over = [ct / paper["1.4"] - 1 for ct in high]
+    assert (math.floor(100 * min(over)), math.floor(100 * max(over))) == (17, 48)
+    assert (len(inside["1.0"]), len(points["1.0"])) == (23, 26)
+    text = (ROOT / "README.md").read_text()
+    assert "The points inside that band catch 50 % or less" in text
+    assert "take 148-187 steps, 17-48 % over the paper's 126.3" in text
+    assert "At 1.0 m/s 23 of the 26 points" in text

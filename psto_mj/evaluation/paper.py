@@ -13,10 +13,14 @@ Transcribed from the LaTeX source of the tables (bold marks dropped). The paper 
 
 from __future__ import annotations
 
+import math
+
 from psto_mj.policies import ONBOARD_TEACHER_NAME, SOLO_NAME, TEACHER_NAME
 
 TABLE_I_OBSTACLES = (0, 3, 6, 9)
 TABLE_II_SPEED = 2.0
+CT_TOLERANCE = 0.15
+"""How far a capture time may be from the paper's, as a fraction of it, to count as matching."""
 
 # fmt: off
 TABLE_I: dict[str, dict[float, tuple[tuple[float, float | None], ...]]] = {
@@ -149,3 +153,10 @@ def paper_value(
     if team_size != 2 or speed not in rows or obstacles not in TABLE_I_OBSTACLES:
         return None
     return rows[speed][TABLE_I_OBSTACLES.index(obstacles)]
+
+
+def ct_matches(ct: float, paper_ct: float | None) -> bool:
+    """Whether a capture time is within :data:`CT_TOLERANCE` of the paper's (False if either is missing)."""
+    if paper_ct is None or math.isnan(ct):
+        return False
+    return abs(ct - paper_ct) <= CT_TOLERANCE * paper_ct

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import pytest
 
 from psto_mj.evaluation.metrics import aggregate, wilson_interval
-from psto_mj.evaluation.paper import TABLE_I, paper_column, paper_value
+from psto_mj.evaluation.paper import TABLE_I, ct_matches, paper_column, paper_value
 
 
 @dataclass
@@ -80,3 +80,10 @@ def test_paper_results_transcription() -> None:
     assert paper_column("reactive", learned=True) == "Purely Reactive"
     assert paper_column("my_run", learned=True, kind="velocity") == "Velocity-Aware"
     assert paper_column("velocity", learned=True, kind="velocity") == "Velocity-Aware"
+
+
+def test_a_capture_time_matches_the_papers_within_15_percent_either_side() -> None:
+    assert ct_matches(115.0, 100.0) and ct_matches(85.0, 100.0) and ct_matches(100.0, 100.0)
+    assert not ct_matches(115.2, 100.0) and not ct_matches(84.8, 100.0)
+    assert not ct_matches(float("nan"), 100.0)  # no capture, no capture time
+    assert not ct_matches(100.0, None)  # the paper prints "-"
