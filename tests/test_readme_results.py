@@ -338,3 +338,20 @@ def test_readme_reading_of_the_hours_plots_capture_times_is_hours_csv():
     assert "The points inside that band catch 50 % or less" in text
     assert "take 148-187 steps, 17-48 % over the paper's 126.3" in text
     assert "At 1.0 m/s 23 of the 26 points" in text
+
+
+def test_readme_says_how_much_shorter_the_2v1_capture_times_would_have_to_be():
+    """The worst cell's cut to bring every capture time within CT_TOLERANCE of the paper's."""
+    from psto_mj.evaluation.paper import CT_TOLERANCE, paper_value
+    from psto_mj.evaluation.report import read_csv
+
+    worst = []
+    for run in ("psto_sym_2v1", "psto_sym_2v1_seed2"):
+        cuts = []
+        for (_, cell), m in read_csv(ROOT / "results" / run / "results.csv").items():
+            paper_ct = paper_value("PSTO", cell.speed, cell.obstacles, cell.team_size)[1]
+            cuts.append(1 - (1 + CT_TOLERANCE) * paper_ct / m.capture_time_mean)
+        assert len(cuts) == 20
+        worst.append(100 * max(cuts))
+    sentence = f"would have to be {worst[0]:.1f} % shorter ({worst[1]:.1f} % on\n  seed 2)"
+    assert sentence in (ROOT / "README.md").read_text()
