@@ -85,6 +85,9 @@ def read_checkpoint(
     :data:`CHECKPOINT_FORMAT`, or lacks one of the ``required`` keys (``kind`` names what was
     expected in that message, e.g. "training checkpoint").
     """
+    if not Path(path).is_file():
+        found = "is a directory, not a file" if Path(path).is_dir() else "does not exist"
+        raise PolicyLoadError(f"{path} {found}: give the path of a checkpoint (.pt)")
     try:
         data = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:  # torch raises many types for a damaged file

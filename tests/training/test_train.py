@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from psto_mj.policies.learned import LearnedPolicy, PolicyLoadError
+from psto_mj.policies.policy_files import read_checkpoint
 from psto_mj.tasks.pursuit import GLOBAL_STATE_DIM
 from psto_mj.training.checkpoints import load_checkpoint
 from psto_mj.training.config import config_from_checkpoint, make_config, parse_settings
@@ -157,6 +158,12 @@ def test_bad_inputs_get_clear_errors(tmp_path):
     assert r.returncode == 2 and "not a readable checkpoint" in r.stderr
     with pytest.raises(PolicyLoadError, match="not a readable checkpoint"):
         LearnedPolicy(bad)
+    r = run_cli("--resume", str(tmp_path / "gone.pt"))
+    assert r.returncode == 2 and "gone.pt does not exist" in r.stderr
+    with pytest.raises(PolicyLoadError, match="gone.pt does not exist: give the path of a checkpoint"):
+        read_checkpoint(tmp_path / "gone.pt")
+    with pytest.raises(PolicyLoadError, match="is a directory, not a file"):
+        read_checkpoint(tmp_path)
     # A checkpoint whose actor has other layer sizes: the architecture check names it.
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
