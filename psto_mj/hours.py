@@ -154,7 +154,7 @@ def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
         if paper is not None and paper[1] is not None:
             time_ax.axhline(paper[1], color="k", lw=1, ls="--", label="the paper's PSTO")
             band = ((1 - CT_TOLERANCE) * paper[1], (1 + CT_TOLERANCE) * paper[1])
-            time_ax.axhspan(*band, color="k", alpha=0.08, label=f"within {CT_TOLERANCE:.0%} of it")
+            time_ax.axhspan(*band, color="k", alpha=0.08, label=f"within {100 * CT_TOLERANCE:.0f} % of it")
             time_ax.legend(loc="upper right", fontsize=7)
         rate_ax.set_title(f"evader {speed:g} m/s, {obst} obstacles (2 vs 1)")
         rate_ax.set_ylim(0, 102)

@@ -17,6 +17,7 @@ import numpy as np
 
 from psto_mj.evaluation.grid import Condition, ControllerSpec, EpisodeRecord, Metrics, summarize
 from psto_mj.evaluation.metrics import ConditionMetrics
+from psto_mj.evaluation.paper import CT_TOLERANCE, ct_matches
 from psto_mj.evaluation.plots import write_plots, write_speed_plots
 
 CSV_COLUMNS = [
@@ -86,13 +87,17 @@ def _outside(m: ConditionMetrics, paper_sr: float) -> bool:
 
 
 def _paper_cells(spec: ControllerSpec, c: Condition, m: ConditionMetrics) -> list[str]:
-    """Paper SR, our SR - paper SR (pp; * where the paper is outside our CI), paper CT, our CT - paper CT."""
+    """Paper SR, our SR - paper SR (pp; * where the paper is outside our CI), paper CT, our CT -
+    paper CT (steps and %; † where it is more than CT_TOLERANCE from the paper's)."""
     ref = spec.reference(c)
     if ref is None:
         return ["n/a"] * 4
     sr, ct = ref
     d_sr = f"{100 * m.success_rate - sr:+.1f}{' *' if _outside(m, sr) else ''}" if m.episodes else "-"
-    d_ct = "-" if ct is None or np.isnan(m.capture_time_mean) else f"{m.capture_time_mean - ct:+.1f}"
+    d_ct = "-"
+    if ct is not None and not np.isnan(m.capture_time_mean):
+        mark = "" if ct_matches(m.capture_time_mean, ct) else " †"
+        d_ct = f"{m.capture_time_mean - ct:+.1f} ({100 * (m.capture_time_mean / ct - 1):+.1f} %){mark}"
     return [f"{sr:.1f}", d_sr, _ct(ct), d_ct]
 
 
@@ -126,9 +131,15 @@ def _agreement(spec: ControllerSpec, conds: Sequence[Condition], metrics: Metric
         return f"{spec.label}: the paper has none of these cells."
     inside = sum(not _outside(m, ref[0]) for m, ref in pairs)
     d_sr = np.mean([abs(100 * m.success_rate - ref[0]) for m, ref in pairs])
-    d_ct = [m.capture_time_mean - ref[1] for m, ref in pairs if ref[1] is not None]
-    d_ct = [d for d in d_ct if not np.isnan(d)]
-    ct = f", mean Δ CT {np.mean(d_ct):+.1f} steps over {len(d_ct)} cells" if d_ct else ""
+    timed = [(m.capture_time_mean, ref[1]) for m, ref in pairs if ref[1] is not None]
+    timed = [(ours, theirs) for ours, theirs in timed if not np.isnan(ours)]
+    ct = ""
+    if timed:
+        close = sum(ct_matches(ours, theirs) for ours, theirs in timed)
+        ct = (
+            f", mean Δ CT {np.mean([ours - theirs for ours, theirs in timed]):+.1f} steps over "
+            f"{len(timed)} cells, CT within {100 * CT_TOLERANCE:.0f} % of the paper's in {close} of them"
+        )
     return (
         f"{spec.label} vs paper: {spec.paper}: the paper's SR lies in our 95 % interval in {inside} of "
         f"{len(pairs)} cells; mean |Δ SR| {d_sr:.1f} pp{ct}."
@@ -232,7 +243,8 @@ def write_report(
         lines += [
             "",
             "Paper columns: its Table I (2-vs-1) and Table II (PSTO at 2.0 m/s); Δ = ours − paper; `*`: "
-            "the paper's SR lies outside our 95 % interval; n/a: the paper has no such cell.",
+            "the paper's SR lies outside our 95 % interval; `†`: our CT is more than "
+            f"{100 * CT_TOLERANCE:.0f} % from the paper's; n/a: the paper has no such cell.",
             "",
         ]
     lines += ["## Outcomes", ""] + _outcomes(specs, conds, metrics)
