@@ -110,14 +110,6 @@ def read_rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-def _number(text: str) -> float:
-    """A CSV cell as a float; an empty cell (no capture, so no capture time) is NaN."""
-    try:
-        return float(text)
-    except ValueError:
-        return float("nan")
-
-
 def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
     """Training hours against capture rate (95 % CI bars, top row) and capture time (bottom row,
     with the paper's PSTO figure and the band within
@@ -145,7 +137,8 @@ def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
             y = 100 * np.array([float(r["success_rate"]) for r in sel])
             lo = 100 * np.array([float(r["sr_ci_low"]) for r in sel])
             hi = 100 * np.array([float(r["sr_ci_high"]) for r in sel])
-            ct = np.array([_number(r["capture_time_mean"]) for r in sel])
+            # A blank capture time: no capture in that cell (results.csv writes nan so).
+            ct = np.array([float(r["capture_time_mean"] or "nan") for r in sel])
             # Past ten lineages the colours repeat: the markers and lines tell them apart.
             style = {"color": f"C{i % 10}", "marker": "os^"[i // 10 % 3], "ls": ("-", "--", ":")[i // 10 % 3]}
             rate_ax.errorbar(x, y, yerr=[y - lo, hi - y], ms=4, capsize=2, label=name, **style)
