@@ -52,6 +52,10 @@ COLUMNS = (
 )
 
 
+PAPER_LABEL = "the paper's PSTO"
+"""The reference line's legend entry (the capture-time panels name it; the shared legend does not)."""
+
+
 def run_checkpoints(path: Path) -> list[Path]:
     """A run directory's ``model_<N>.pt`` in iteration order, or ``path`` itself."""
     if not path.is_dir():
@@ -111,8 +115,8 @@ def read_rows(path: Path) -> list[dict[str, str]]:
 
 
 def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
-    """Training hours against capture rate (95 % CI bars, top row) and capture time (bottom row,
-    with the paper's PSTO figure and the band within
+    """Training hours against capture rate (95 % CI bars, top row) and capture time (bottom row),
+    each beside the paper's PSTO figure (the capture time with the band within
     :data:`~psto_mj.evaluation.paper.CT_TOLERANCE` of it): a column per condition, a line per lineage."""
     import matplotlib
 
@@ -144,8 +148,10 @@ def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
             rate_ax.errorbar(x, y, yerr=[y - lo, hi - y], ms=4, capsize=2, label=name, **style)
             time_ax.plot(x, ct, ms=4, **style)
         paper = paper_value("PSTO", speed, obst, 2)
+        if paper is not None:
+            rate_ax.axhline(paper[0], color="k", lw=1, ls="--", label=PAPER_LABEL)
         if paper is not None and paper[1] is not None:
-            time_ax.axhline(paper[1], color="k", lw=1, ls="--", label="the paper's PSTO")
+            time_ax.axhline(paper[1], color="k", lw=1, ls="--", label=PAPER_LABEL)
             band = ((1 - CT_TOLERANCE) * paper[1], (1 + CT_TOLERANCE) * paper[1])
             time_ax.axhspan(*band, color="k", alpha=0.08, label=f"within {100 * CT_TOLERANCE:.0f} % of it")
             time_ax.legend(loc="upper right", fontsize=7)
@@ -156,8 +162,10 @@ def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
             ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("capture rate on the selection set (%)")
     axes[1][0].set_ylabel("capture time of the captures (steps)")
-    # Below the panels, not inside one: any corner of a panel hides some lineage's points.
-    handles, labels = axes[0][0].get_legend_handles_labels()
+    # Below the panels, not inside one: any corner of a panel hides some lineage's points. The
+    # paper's line is named in the capture-time panels' own legend.
+    found = zip(*axes[0][0].get_legend_handles_labels(), strict=True)
+    handles, labels = map(list, zip(*[(h, lab) for h, lab in found if lab in lineages], strict=True))
     fig.tight_layout()
     legend = fig.legend(
         handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=min(3, len(labels)), fontsize=8
