@@ -52,10 +52,6 @@ COLUMNS = (
 )
 
 
-PAPER_LABEL = "the paper's PSTO"
-"""The reference line's legend entry (the capture-time panels name it; the shared legend does not)."""
-
-
 def run_checkpoints(path: Path) -> list[Path]:
     """A run directory's ``model_<N>.pt`` in iteration order, or ``path`` itself."""
     if not path.is_dir():
@@ -149,9 +145,9 @@ def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
             time_ax.plot(x, ct, ms=4, **style)
         paper = paper_value("PSTO", speed, obst, 2)
         if paper is not None:
-            rate_ax.axhline(paper[0], color="k", lw=1, ls="--", label=PAPER_LABEL)
+            rate_ax.axhline(paper[0], color="k", lw=1, ls="--")  # named in the capture-time legend
         if paper is not None and paper[1] is not None:
-            time_ax.axhline(paper[1], color="k", lw=1, ls="--", label=PAPER_LABEL)
+            time_ax.axhline(paper[1], color="k", lw=1, ls="--", label="the paper's PSTO")
             band = ((1 - CT_TOLERANCE) * paper[1], (1 + CT_TOLERANCE) * paper[1])
             time_ax.axhspan(*band, color="k", alpha=0.08, label=f"within {100 * CT_TOLERANCE:.0f} % of it")
             time_ax.legend(loc="upper right", fontsize=7)
@@ -162,10 +158,8 @@ def plot_hours(rows: Sequence[dict[str, str]], out: Path) -> Path:
             ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("capture rate on the selection set (%)")
     axes[1][0].set_ylabel("capture time of the captures (steps)")
-    # Below the panels, not inside one: any corner of a panel hides some lineage's points. The
-    # paper's line is named in the capture-time panels' own legend.
-    found = zip(*axes[0][0].get_legend_handles_labels(), strict=True)
-    handles, labels = map(list, zip(*[(h, lab) for h, lab in found if lab in lineages], strict=True))
+    # Below the panels, not inside one: any corner of a panel hides some lineage's points.
+    handles, labels = axes[0][0].get_legend_handles_labels()
     fig.tight_layout()
     legend = fig.legend(
         handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=min(3, len(labels)), fontsize=8
