@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 from psto_mj.policies.base import RUNTIMES, Controller, check_runtime
@@ -41,11 +42,16 @@ BASELINE_NAMES = ("reactive", "velocity", "separated", "open")
 Separated-Input and OPEN (:mod:`psto_mj.policies.baselines`)."""
 
 
+def _ending(key: str, suffixes: Iterable[str]) -> str:
+    """The one of ``suffixes`` that ``key`` ends in (any case), or ``""``."""
+    return next((x for x in suffixes if key.lower().endswith(x)), "")
+
+
 def split_speed_suffix(key: str) -> tuple[str, str]:
     """``("PATH", "+full")`` for ``PATH+full`` (likewise ``+mean``, ``+sym``, ``+plain`` and
     ``+full+sym``), ``(key, "")`` without a suffix."""
     base, suffix = key, ""
-    while tail := next((x for x in (*SPEED_SUFFIXES, *REFLECTION_SUFFIXES) if base.lower().endswith(x)), ""):
+    while tail := _ending(base, (*SPEED_SUFFIXES, *REFLECTION_SUFFIXES)):
         base, suffix = base[: len(base) - len(tail)], base[len(base) - len(tail) :] + suffix
     return base, suffix.lower()
 
@@ -54,9 +60,9 @@ def last_suffix(key: str, suffixes: dict[str, bool]) -> tuple[str, str]:
     """``(base, suffix)`` for ``key`` ending in one of ``suffixes`` (any case), ``(key, "")``
     without one. Two of the same kind in a row (``psto+plain+sym``, ``PATH+full+mean``) contradict
     or repeat each other and are refused."""
-    suffix = next((x for x in suffixes if key.lower().endswith(x)), "")
+    suffix = _ending(key, suffixes)
     base = key[: len(key) - len(suffix)]
-    if suffix and (before := next((x for x in suffixes if base.lower().endswith(x)), "")):
+    if suffix and (before := _ending(base, suffixes)):
         raise ValueError(
             f"{key}: {before} and {suffix} set the same thing; give one of {', '.join(suffixes)}"
         )
@@ -113,7 +119,7 @@ def make_controller(name: str | Path, runtime: str = "torch") -> Controller:
         return _reflection(base, suffix, runtime)
     base, suffix = last_suffix(key, SPEED_SUFFIXES)
     if suffix:
-        if last := next((x for x in REFLECTION_SUFFIXES if base.lower().endswith(x)), ""):
+        if last := _ending(base, REFLECTION_SUFFIXES):
             inner = base[: -len(last)]
             raise ValueError(f"{key}: put {last} last ({inner}{suffix}{last})")
         return _at_speed(base, suffix, SPEED_SUFFIXES[suffix], runtime)
